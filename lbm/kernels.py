@@ -212,6 +212,88 @@ def _collide_pair(f_dst, t, m, tid, p, n, k, j, solid, sx, sy, sz, omega, omc, w
         f_dst[n, k, j, i] = w if sol else vn
 
 
+@njit(inline="always", **_OPTS)
+def _fused_pair(f_dst, fp, fn, p, n, k, j, i, rho, ux, uy, uz, base, sf, sx, sy, sz, omega,
+                omc, w, bw, alpha, gc, c3, c45, c9):
+    """Write ``f*_p, f*_n`` of one node: the arithmetic of :func:`_collide_pair`."""
+    cu = sx * ux + sy * uy + sz * uz
+    cf = rho * gc
+    er = omega * rho * w
+    sym = er * (base + c45 * cu * cu) + bw * (c9 * cu * cf + sf)
+    asym = er * c3 * cu + alpha * cf
+    f_dst[p, k, j, i] = omc * fp + sym + asym
+    f_dst[n, k, j, i] = omc * fn + sym - asym
+
+
+@njit(inline="always", **_OPTS)
+def _fused_row(f_src, f_dst, k, j, km, kp, jm, jp, omega, omc, w0, wa, wd, bw0, bwa, bwd,
+               alpha_a, alpha_d, shift, gx, gy, gz, one, zero, mone, c15, c3, c45, c9):
+    """Stream + collide one x row whose 3 x 3 source rows hold no solid node (x periodic).
+
+    One loop over the whole row with the periodic x neighbour chosen by a conditional:
+    15 loads and 15 stores per node and nothing else, which LLVM vectorises (checked:
+    packed FMA on ymm).  Same arithmetic, in the same order, as the scratch path.
+    """
+    nx = f_src.shape[3]
+    g7 = gx + gy + gz
+    g9 = gx + gy - gz
+    g11 = gx - gy + gz
+    g13 = -gx + gy + gz
+    for i in range(nx):
+        im = i - 1 if i > 0 else nx - 1
+        ip = i + 1 if i < nx - 1 else 0
+        f0 = f_src[0, k, j, i]
+        f1 = f_src[1, k, j, im]
+        f2 = f_src[2, k, j, ip]
+        f3 = f_src[3, k, jm, i]
+        f4 = f_src[4, k, jp, i]
+        f5 = f_src[5, km, j, i]
+        f6 = f_src[6, kp, j, i]
+        f7 = f_src[7, km, jm, im]
+        f8 = f_src[8, kp, jp, ip]
+        f9 = f_src[9, kp, jm, im]
+        f10 = f_src[10, km, jp, ip]
+        f11 = f_src[11, km, jp, im]
+        f12 = f_src[12, kp, jm, ip]
+        f13 = f_src[13, km, jm, ip]
+        f14 = f_src[14, kp, jp, im]
+        rho = (f0 + f1 + f2 + f3 + f4 + f5 + f6 + f7 + f8 + f9 + f10 + f11 + f12
+               + f13 + f14)
+        inv = one / rho
+        ux = (f1 - f2 + f7 - f8 + f9 - f10 + f11 - f12 - f13 + f14) * inv + shift * gx
+        uy = (f3 - f4 + f7 - f8 + f9 - f10 - f11 + f12 + f13 - f14) * inv + shift * gy
+        uz = (f5 - f6 + f7 - f8 - f9 + f10 + f11 - f12 + f13 - f14) * inv + shift * gz
+        base = one - c15 * (ux * ux + uy * uy + uz * uz)
+        sf = -c3 * rho * (ux * gx + uy * gy + uz * gz)
+        f_dst[0, k, j, i] = omc * f0 + omega * rho * w0 * base + bw0 * sf
+        _fused_pair(f_dst, f1, f2, 1, 2, k, j, i, rho, ux, uy, uz, base, sf, one, zero, zero,
+                    omega, omc, wa, bwa, alpha_a, gx, c3, c45, c9)
+        _fused_pair(f_dst, f3, f4, 3, 4, k, j, i, rho, ux, uy, uz, base, sf, zero, one, zero,
+                    omega, omc, wa, bwa, alpha_a, gy, c3, c45, c9)
+        _fused_pair(f_dst, f5, f6, 5, 6, k, j, i, rho, ux, uy, uz, base, sf, zero, zero, one,
+                    omega, omc, wa, bwa, alpha_a, gz, c3, c45, c9)
+        _fused_pair(f_dst, f7, f8, 7, 8, k, j, i, rho, ux, uy, uz, base, sf, one, one, one,
+                    omega, omc, wd, bwd, alpha_d, g7, c3, c45, c9)
+        _fused_pair(f_dst, f9, f10, 9, 10, k, j, i, rho, ux, uy, uz, base, sf, one, one, mone,
+                    omega, omc, wd, bwd, alpha_d, g9, c3, c45, c9)
+        _fused_pair(f_dst, f11, f12, 11, 12, k, j, i, rho, ux, uy, uz, base, sf, one, mone,
+                    one, omega, omc, wd, bwd, alpha_d, g11, c3, c45, c9)
+        _fused_pair(f_dst, f13, f14, 13, 14, k, j, i, rho, ux, uy, uz, base, sf, mone, one,
+                    one, omega, omc, wd, bwd, alpha_d, g13, c3, c45, c9)
+
+
+@njit(inline="always", **_OPTS)
+def _rows_fluid(solid, km, k, kp, jm, j, jp):
+    """True when none of the 3 x 3 rows around row (k, j) holds a solid node."""
+    nx = solid.shape[2]
+    acc = 0
+    for i in range(nx):
+        acc |= (solid[km, jm, i] | solid[km, j, i] | solid[km, jp, i]
+                | solid[k, jm, i] | solid[k, j, i] | solid[k, jp, i]
+                | solid[kp, jm, i] | solid[kp, j, i] | solid[kp, jp, i])
+    return acc == 0
+
+
 @njit(parallel=True, **_OPTS)
 def stream_collide_pull(f_src: np.ndarray, f_dst: np.ndarray, solid: np.ndarray,
                         consts: np.ndarray, periodic_x: bool, periodic_y: bool,
@@ -263,17 +345,26 @@ def stream_collide_pull(f_src: np.ndarray, f_dst: np.ndarray, solid: np.ndarray,
     npz = not periodic_z
     t = scratch  # rows 0-14: pulled populations; 15-18: rho, u (C-contiguous: no gathers)
     mo = scratch
+    # Pass 2: every other row, through the per-thread scratch.
     for k in prange(nz):
         tid = numba.get_thread_id()
         km = k - 1 if k > 0 else nz - 1
         kp = k + 1 if k < nz - 1 else 0
-        ozm = (k == 0) and npz
-        ozp = (k == nz - 1) and npz
+        # Bitwise & and | on the face flags, not `and` / `or`: the short-circuit branches
+        # kept LLVM from vectorising the fused row loop (measured 26 vs 65 MLUPS, 128^3).
+        ozm = (k == 0) & npz
+        ozp = (k == nz - 1) & npz
         for j in range(ny):
             jm = j - 1 if j > 0 else ny - 1
             jp = j + 1 if j < ny - 1 else 0
-            oym = (j == 0) and npy
-            oyp = (j == ny - 1) and npy
+            oym = (j == 0) & npy
+            oyp = (j == ny - 1) & npy
+            face = oym | oyp | ozm | ozp
+            if periodic_x & (face == False) and _rows_fluid(solid, km, k, kp, jm, j, jp):  # noqa: E712
+                _fused_row(f_src, f_dst, k, j, km, kp, jm, jp, omega, omc, w0, wa, wd, bw0,
+                           bwa, bwd, alpha_a, alpha_d, shift, gx, gy, gz, one, zero, mone,
+                           c15, c3, c45, c9)
+                continue
             _pull_row(t, tid, 0, f_src, 0, k, j, k, j, solid, 0, periodic_x, False)
             _pull_row(t, tid, 1, f_src, 2, k, j, k, j, solid, 1, periodic_x, False)
             _pull_row(t, tid, 2, f_src, 1, k, j, k, j, solid, -1, periodic_x, False)
@@ -281,14 +372,14 @@ def stream_collide_pull(f_src: np.ndarray, f_dst: np.ndarray, solid: np.ndarray,
             _pull_row(t, tid, 4, f_src, 3, k, j, k, jp, solid, 0, periodic_x, oyp)
             _pull_row(t, tid, 5, f_src, 6, k, j, km, j, solid, 0, periodic_x, ozm)
             _pull_row(t, tid, 6, f_src, 5, k, j, kp, j, solid, 0, periodic_x, ozp)
-            _pull_row(t, tid, 7, f_src, 8, k, j, km, jm, solid, 1, periodic_x, oym or ozm)
-            _pull_row(t, tid, 8, f_src, 7, k, j, kp, jp, solid, -1, periodic_x, oyp or ozp)
-            _pull_row(t, tid, 9, f_src, 10, k, j, kp, jm, solid, 1, periodic_x, oym or ozp)
-            _pull_row(t, tid, 10, f_src, 9, k, j, km, jp, solid, -1, periodic_x, oyp or ozm)
-            _pull_row(t, tid, 11, f_src, 12, k, j, km, jp, solid, 1, periodic_x, oyp or ozm)
-            _pull_row(t, tid, 12, f_src, 11, k, j, kp, jm, solid, -1, periodic_x, oym or ozp)
-            _pull_row(t, tid, 13, f_src, 14, k, j, km, jm, solid, -1, periodic_x, oym or ozm)
-            _pull_row(t, tid, 14, f_src, 13, k, j, kp, jp, solid, 1, periodic_x, oyp or ozp)
+            _pull_row(t, tid, 7, f_src, 8, k, j, km, jm, solid, 1, periodic_x, oym | ozm)
+            _pull_row(t, tid, 8, f_src, 7, k, j, kp, jp, solid, -1, periodic_x, oyp | ozp)
+            _pull_row(t, tid, 9, f_src, 10, k, j, kp, jm, solid, 1, periodic_x, oym | ozp)
+            _pull_row(t, tid, 10, f_src, 9, k, j, km, jp, solid, -1, periodic_x, oyp | ozm)
+            _pull_row(t, tid, 11, f_src, 12, k, j, km, jp, solid, 1, periodic_x, oyp | ozm)
+            _pull_row(t, tid, 12, f_src, 11, k, j, kp, jm, solid, -1, periodic_x, oym | ozp)
+            _pull_row(t, tid, 13, f_src, 14, k, j, km, jm, solid, -1, periodic_x, oym | ozm)
+            _pull_row(t, tid, 14, f_src, 13, k, j, kp, jp, solid, 1, periodic_x, oyp | ozp)
             _moments_row(t, mo, tid, one, shift, gx, gy, gz)
             _collide_rest(f_dst, t, mo, tid, k, j, solid, omega, omc, w0, bw0, gx, gy, gz, one,
                           c15, c3)
@@ -353,3 +444,4 @@ stream_collide_pull_serial = njit(**_OPTS)(
 
 #: Below this many nodes :class:`lbm.solver.LBMSolver` uses the serial kernel.
 SERIAL_BELOW_NODES: int = 32768
+
