@@ -8,7 +8,7 @@ orchestration that is the rest of the loop) for
   400 DEM substeps);
 * ``fracture_35``: the bundled ``fracture_35.toml`` itself (301 quartz spheres, d = 0.1 mm,
   q = 1e-15 C, in the periodic rough-walled gel-filled slot: IMB on the voxelised walls,
-  mesh walls ``lower``/``upper``, 40 x 40 x 24 lattice, dx = 25 um, tau = 0.98, 15 DEM
+  mesh walls ``lower``/``upper``, 80 x 80 x 46 lattice, dx = 12.5 um, tau = 0.98, 4 DEM
   substeps, 1e10 N/C at 50 Hz across the slot, body force), shortened to ``--steps``
   coupled steps.  The packing is made once (``coupling.fracture_scene.
   packed_state_for_scene``) and every run loads it through ``packing.state_path``;
@@ -25,7 +25,9 @@ for ``fracture_35``): the Python orchestration share of the wall time (target <=
 coupled step relative to the plain LBM step of the same lattice (:class:`lbm.solver.LBMSolver`,
 same shape, periodicity, solid voxel mask of the rock, body force, dtype and tau; target
 <= 2.5x).  Every number is the median of ``--repeats``
-runs of ``--steps`` coupled steps after one warm-up run (numba compilation, caches).
+pairs of runs of ``--steps`` and ``3 --steps`` coupled steps after one warm-up run (numba
+compilation, caches); the per-step costs are the differences, so that one-off setup
+costs (LIGGGHTS ``run 0``, the first footprint mapping) do not count.
 """
 
 from __future__ import annotations
@@ -207,46 +209,72 @@ def _plain_lbm_step_s(scene_dict: dict[str, Any], steps: int, repeats: int) -> f
     return statistics.median(times)
 
 
+def _steady_per_step(short: dict[str, Any], long: dict[str, Any]) -> tuple[float, dict]:
+    """Wall time and part times per step (s) from a short and a long run of one variant.
+
+    The difference of the two runs cancels what every run pays once (LIGGGHTS setup, the
+    first footprint mapping, the wall-mean fix, output files), which in runs of a few tens of
+    steps was up to half of the per-step figure.
+    """
+    a, b = short["summary"], long["summary"]
+    n = b.steps - a.steps
+    parts = sorted(set(a.timings_s) | set(b.timings_s))
+    return ((b.wall_s - a.wall_s) / n,
+            {k: (b.timings_s.get(k, 0.0) - a.timings_s.get(k, 0.0)) / n for k in parts})
+
+
 def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, Any]:
-    """Per-part cost of one scene and its parts-off variants (medians over repeats)."""
+    """Per-part cost of one scene and its parts-off variants (medians over repeats).
+
+    Each repeat runs the variant for ``steps`` and for ``3 steps`` coupled steps; the
+    per-step costs are the differences (see :func:`_steady_per_step`).
+    """
+    from coupling.driver import scene_particles
     from coupling.scene import scene_from_dict
 
     base = with_packed_state(SCENES[name](), work / f"{name}_packing")
     scene = scene_from_dict(base)
     result: dict[str, Any] = {
         "description": scene.description, "nodes_xyz": list(scene.derived.nodes),
-        "particles": len(scene.particles), "dem_substeps": scene.derived.dem_substeps,
-        "steps_per_run": steps, "repeats": repeats, "variants": {}}
+        "particles": scene_particles(scene).n, "dem_substeps": scene.derived.dem_substeps,
+        "steps_per_run": [steps, 3 * steps], "repeats": repeats,
+        "method": "per-step costs = (run of 3 N steps - run of N steps) / 2 N, medians over "
+                  "repeats", "variants": {}}
     vs = variants(base, steps)
+    vs_long = variants(base, 3 * steps)
     warm = copy.deepcopy(vs["full"])
     warm["run"] = {"seconds": 2 * scene.derived.step_dt_s}
     _time_run(warm, work / f"{name}_warm")
-    for vname, vdict in vs.items():
-        runs = [_time_run(vdict, work / f"{name}_{vname}_{r}",
-                          wall_probe_steps=min(steps, 10) if vname == "full" else 0)
-                for r in range(repeats)]
-        sums = [r["summary"] for r in runs]
-        parts = sorted({k for s in sums for k in s.timings_s})
-        per_step = {k: 1e3 * statistics.median(s.timings_s.get(k, 0.0) / s.steps for s in sums)
+    for vname in vs:
+        walls, parts_runs, probes = [], [], []
+        for r in range(repeats):
+            short = _time_run(vs[vname], work / f"{name}_{vname}_{r}_short")
+            long = _time_run(vs_long[vname], work / f"{name}_{vname}_{r}_long",
+                             wall_probe_steps=min(steps, 10) if vname == "full" else 0)
+            wall_s, parts_s = _steady_per_step(short, long)
+            walls.append(wall_s)
+            parts_runs.append(parts_s)
+            if "walls_probe_s" in long:
+                probes.append(long["walls_probe_s"])
+        parts = sorted({k for p in parts_runs for k in p})
+        per_step = {k: 1e3 * statistics.median(p.get(k, 0.0) for p in parts_runs)
                     for k in parts}
-        wall = statistics.median(s.wall_s / s.steps for s in sums)
+        wall = statistics.median(walls)
         entry: dict[str, Any] = {
-            "active_parts": sums[0].active_parts,
+            "active_parts": long["summary"].active_parts,
             "step_ms": 1e3 * wall,
             "parts_ms_per_step": per_step,
             "parts_share": {k: v / (1e3 * wall) for k, v in per_step.items()},
         }
-        if vname == "full":
-            probe = [r["walls_probe_s"] for r in runs if "walls_probe_s" in r]
-            if probe:
-                mean = statistics.median(p["mean"] for p in probe)
-                off = statistics.median(p["off"] for p in probe)
-                result["wall_sampling"] = {
-                    "dem_chunk_ms_with_walls": 1e3 * mean, "dem_chunk_ms_walls_off": 1e3 * off,
-                    "saving_ms_per_step": 1e3 * (mean - off),
-                    "saving_pct_of_step": 100.0 * (mean - off) / wall,
-                    "how": "same LIGGGHTS instance after the run: Liggghts.run(substeps, "
-                           "walls='mean' | 'off'); scenes have no switch for it"}
+        if probes:
+            mean = statistics.median(p["mean"] for p in probes)
+            off = statistics.median(p["off"] for p in probes)
+            result["wall_sampling"] = {
+                "dem_chunk_ms_with_walls": 1e3 * mean, "dem_chunk_ms_walls_off": 1e3 * off,
+                "saving_ms_per_step": 1e3 * (mean - off),
+                "saving_pct_of_step": 100.0 * (mean - off) / wall,
+                "how": "same LIGGGHTS instance after the run: Liggghts.run(substeps, "
+                       "walls='mean' | 'off'); scenes have no switch for it"}
         result["variants"][vname] = entry
     full_ms = result["variants"]["full"]["step_ms"]
     for vname, entry in result["variants"].items():

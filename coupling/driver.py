@@ -394,7 +394,7 @@ class CoupledSimulation:
                                weighting=_WEIGHTING_NAMES[lat.imb_weighting],
                                operator=lat.solid_operator, solid_fraction="subcell",
                                subcells=lat.subcell_resolution, solid=self.fluid.solid,
-                               dtype=self.fluid.dtype)
+                               dtype=self.fluid.dtype, remap_tolerance=lat.remap_tolerance)
         pos, vel, om = self._dem_state()
         self.imb.set_particles((pos - self._origin_m) / dx,
                                0.5 * self.particles.diameters_m / dx,

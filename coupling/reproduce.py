@@ -30,10 +30,10 @@ substeps per LBM step at the Rayleigh limit; the free particles of these studies
 except in the points flagged ``wall-contact``).
 
 Fracture runs at ``paper`` scale are the bundled ``fracture_10`` / ``fracture_35`` scenes at full
-length (five cycles, dx = 25 um -> 40 x 40 x 24 nodes, dt = 1e-6 s, tau = 0.98, DEM modulus
-1e9 Pa, 15 substeps: 200,000 / 100,000 / 66,667 LBM steps per 25 / 50 / 75 Hz run).  At
+length (five cycles, dx = 12.5 um -> 80 x 80 x 46 nodes, dt = 2.5e-7 s, tau = 0.98, DEM
+modulus 1e9 Pa, 4 substeps: 800,000 / 400,000 / 266,667 LBM steps per 25 / 50 / 75 Hz run).  At
 ``ci`` scale they are shrunk, and only in these ways: one field cycle instead of five;
-dx = 50 um (20 x 20 x 13 nodes, 2 nodes per particle diameter instead of 4); dt = 1e-5 s (tau = 1.70, lattice Mach estimate 0.035); DEM modulus 1e7 Pa (Rayleigh time
+dx = 50 um (20 x 20 x 13 nodes, 2 nodes per particle diameter instead of 8); dt = 1e-5 s (tau = 1.70, lattice Mach estimate 0.035); DEM modulus 1e7 Pa (Rayleigh time
 4.3 us; 15 substeps -> dt_DEM = 0.15 t_R).  Walls, packing (86 / 301 spheres of the bundled
 scenes, packed once and shared by the points via ``packing.state_path``), fluid (the bundled
 gel, mu = 0.1 Pa s, which the bundled scenes need for the Mach pre-flight to pass), charge,
@@ -125,9 +125,11 @@ class ScaleSpec:
     fracture_cycles: float = 5.0
     """Field cycles of each fracture run (the paper's five at ``paper`` scale)."""
     fracture_dx_m: float | None = None
-    """Lattice spacing of the fracture runs [m]; None: the bundled scenes' 25 um."""
+    """Lattice spacing of the fracture runs [m]; None: the bundled scenes' 12.5 um."""
     fracture_dt_s: float | None = None
-    """LBM step of the fracture runs [s]; None: the bundled scenes' 1e-6 s."""
+    """LBM step of the fracture runs [s]; None: the bundled scenes' 2.5e-7 s."""
+    fracture_dem_substeps: int | None = None
+    """DEM steps per LBM step of the fracture runs; None: the bundled scenes' 4."""
     fracture_frequencies_hz: tuple[float, ...] = (25.0, 50.0, 75.0)
     """Field frequencies of the fracture runs [Hz] (Tables 1-2: 25, 50, 75)."""
 
@@ -136,7 +138,8 @@ class ScaleSpec:
 SCALES: Mapping[str, ScaleSpec] = {
     "ci": ScaleSpec("ci", fields_n_c=(1e6, 1e9, 1e12), frequencies_hz=(25.0, 50.0, 100.0),
                     dx_m=1.0e-4, dt_s=2.5e-4, dem_substeps=60, dem_youngs_modulus_pa=1.0e7,
-                    fracture_cycles=1.0, fracture_dx_m=5.0e-5, fracture_dt_s=1.0e-5),
+                    fracture_cycles=1.0, fracture_dx_m=5.0e-5, fracture_dt_s=1.0e-5,
+                    fracture_dem_substeps=15),
     "paper": ScaleSpec("paper", fields_n_c=(1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12),
                        frequencies_hz=(25.0, 50.0, 75.0, 100.0)),
 }
@@ -416,6 +419,9 @@ def fracture_points(scale: ScaleSpec,
         if scale.fracture_dt_s is not None:
             base["lattice"].pop("tau", None)
             base["lattice"]["dt_s"] = scale.fracture_dt_s
+        if scale.fracture_dem_substeps is not None:
+            base["dem"]["substeps"] = scale.fracture_dem_substeps
+            base["dem"]["em_interval"] = scale.fracture_dem_substeps
         base["packing"]["charge_c"] = FRACTURE_CHARGE_C
         if packed_states is not None:
             base["packing"] = {k: v for k, v in base["packing"].items()

@@ -14,7 +14,7 @@ from coupling.scene import scene_from_dict
 def test_fracture_35_is_the_bundled_scene_and_the_default():
     d = bench_coupled.fracture_35_scene_dict()
     s = scene_from_dict(d)
-    assert s.derived.nodes == (40, 40, 24)
+    assert s.derived.nodes == (80, 80, 46)
     assert s.packing is not None and s.packing.solid_fraction == 0.35
     scenes = bench_coupled._check_args(argparse.Namespace(
         steps=3, repeats=1, scenes="default,fracture_35"))
@@ -61,7 +61,7 @@ def test_plain_lbm_reference_has_the_rock_mask(monkeypatch):
     s = scene_from_dict(d)
     fl = seen["solver"]
     mask = solid_mask(s.domain.geometry, s.lattice.dx_m, solid_layers=1)
-    assert fl.shape == (24, 40, 40) and np.array_equal(fl.solid, mask) and mask.any()
+    assert fl.shape == (46, 80, 80) and np.array_equal(fl.solid, mask) and mask.any()
 
 
 @pytest.mark.slow
@@ -70,6 +70,6 @@ def test_bench_fracture_35_runs(tmp_path):
     r = bench_coupled.bench_scene("fracture_35", steps=2, repeats=1, work=tmp_path)
     full = r["variants"]["full"]
     assert {"lbm", "imb_map", "dem", "orchestration"} <= set(full["parts_ms_per_step"])
-    assert r["particles"] == 301 and r["nodes_xyz"] == [40, 40, 24]
+    assert r["particles"] == 301 and r["nodes_xyz"] == [80, 80, 46]
     assert 0.0 <= r["orchestration_share"] < 1.0 and r["coupled_over_lbm"] > 0.0
     assert "saving_pct" in r["variants"]["em_off"]

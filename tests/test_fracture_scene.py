@@ -63,8 +63,8 @@ def test_scene_domain_is_the_fracture_geometry():
     # the domain frame is the walls' bounding box, the lattice that of lattice_frame
     assert s.domain.origin_m == (0.0, 0.0, float(g.lower_z_m.min()))
     assert s.domain.extent_m[2] == float(g.upper_z_m.max() - g.lower_z_m.min())
-    (nz, ny, nx), _ = lattice_frame(g, 2.5e-5)
-    assert s.derived.nodes == (nx, ny, nz) == (40, 40, 24)
+    (nz, ny, nx), _ = lattice_frame(g, 1.25e-5)
+    assert s.derived.nodes == (nx, ny, nz) == (80, 80, 46)
     # back again: geometry -> domain -> geometry
     dom = fs.domain_from_geometry(g, wall_material="quartz")
     assert fs.geometry_from_domain(dom) == g
@@ -86,12 +86,13 @@ def test_bundled_fracture_scenes_pass_the_preflight():
     for name, n in (("fracture_10", 86), ("fracture_35", 301)):
         s = bundled_scene(name)
         d = s.derived
-        assert d.nodes == (40, 40, 24)
+        assert d.nodes == (80, 80, 46)
         assert d.tau == pytest.approx(0.98, rel=1e-12)
         # the numbers documented in the TOML comments
         assert d.particle_speed_estimate_m_s == pytest.approx(0.0996, rel=1e-3)
-        assert d.mach_estimate == pytest.approx(0.0069, rel=1e-2)
-        assert d.dem_substeps == 15 and d.n_steps == 100_000
+        assert d.mach_estimate == pytest.approx(0.00345, rel=1e-2)
+        assert d.dem_substeps == 4 and d.n_steps == 400_000
+        assert s.lattice.remap_tolerance == 0.05
         phi = s.packing.solid_fraction
         assert round(phi * 4.5e-10 / (math.pi * 1e-12 / 6)) == n
 

@@ -81,13 +81,13 @@ def test_study_cli_refuses_bad_options(tmp_path, capsys):
 
 
 def test_bench_fracture_box_scene():
-    """401 spheres (35.0 % of the 1 x 1 x 0.6 mm box), valid, the slot's 40 x 40 x 24
+    """401 spheres (35.0 % of the 1 x 1 x 0.6 mm box), valid, on the slot's dx (an 80 x 80 x 48
     lattice, no overlaps (checked by the scene validation)."""
     s = scene_from_dict(bench_coupled.fracture_box_scene_dict())
     assert len(s.particles) == 401
     vol = 401 * math.pi / 6 * 1e-4 ** 3 / (1e-3 * 1e-3 * 0.6e-3)
     assert vol == pytest.approx(0.35, abs=0.001)
-    assert s.derived.nodes == (40, 40, 24)
+    assert s.derived.nodes == (80, 80, 48)
     v = bench_coupled.variants(bench_coupled.fracture_box_scene_dict(), 3)
     assert set(v) == {"full", "coulomb_off", "em_off"}
     assert scene_from_dict(v["full"]).derived.n_steps == 3
