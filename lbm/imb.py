@@ -17,7 +17,8 @@ Data structures (all flat arrays, so the per-step work scales with covered nodes
   ``counts[p]`` hold the particle's footprint: ``entry_node`` (flat node index
   ``(k * ny + j) * nx + i``), ``entry_eps`` (solid fraction eps_d, Fig. 2),
   ``entry_b`` (weight B_d, Eq. 15 or 16) and ``entry_cov`` (index of the node in the
-  covered-node list);
+  covered-node list); ``entry_ijk[3, :]`` holds the node's ``(i, j, k)`` (decoded once
+  per re-map, so the per-step kernels do no integer division);
 * the covered-node list ``cov_node[:n_cov]`` (unique flat node indices) with per-node
   ``cov_bsum`` (sum of B_d, clipped to 1), ``cov_us[3, :]`` (B-weighted solid velocity
   including rotation, ``v + omega x r``) and ``cov_mom[3, :]`` (``sum_i Omega_i^s c_i``);
@@ -56,6 +57,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from lbm.kernels import _fused_row, _rows_fluid
 from lbm.lattice import OPPOSITE, C, W
 
 #: Weightings B_d(eps_d): Eq. 15 and Noble & Torczynski's Eq. 16.
@@ -378,6 +380,33 @@ def update_footprints(positions, radii, which, offsets, counts, entry_node, entr
                                      entry_node[s:e], entry_eps[s:e])
 
 
+@njit(cache=True, parallel=True)
+def entry_coordinates(which, offsets, counts, entry_node, nx, ny, entry_ijk):
+    """Node indices ``(i, j, k)`` of the entries of the particles in ``which``.
+
+    Decoding a flat node index costs two integer divisions; done here once per re-map
+    (in parallel), the per-step kernels (:func:`node_solid_state`,
+    :func:`particle_force_torque`) read the coordinates instead.
+
+    Parameters
+    ----------
+    which : (m,) int64, particles re-mapped; offsets, counts, entry_node : entry slots.
+    nx, ny : int, grid size.
+    entry_ijk : (3, offsets[-1]) int32, output ``(i, j, k)`` of each entry.
+    """
+    nxy = nx * ny
+    for w in prange(which.size):
+        p = which[w]
+        for e in range(offsets[p], offsets[p] + counts[p]):
+            node = entry_node[e]
+            k = node // nxy
+            rest = node - k * nxy
+            j = rest // nx
+            entry_ijk[0, e] = rest - j * nx
+            entry_ijk[1, e] = j
+            entry_ijk[2, e] = k
+
+
 @njit(cache=True)
 def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n_cov_old,
                   cov_start, cov_entry, cov_cursor, node_b, row_cov, nx):
@@ -453,22 +482,43 @@ def _min_image(d: float, n: int, periodic: bool) -> float:
     return d
 
 
+@njit(cache=True, inline="always")
+def _entry_velocity(e, p, entry_ijk, positions, velocities, omegas, nx, ny, nz, px, py, pz):
+    """Solid velocity ``v_p + omega_p x r`` at the node of entry ``e`` (Eq. 14's u_s)."""
+    rx = _min_image(entry_ijk[0, e] + 0.5 - positions[p, 0], nx, px)
+    ry = _min_image(entry_ijk[1, e] + 0.5 - positions[p, 1], ny, py)
+    rz = _min_image(entry_ijk[2, e] + 0.5 - positions[p, 2], nz, pz)
+    ux = velocities[p, 0] + omegas[p, 1] * rz - omegas[p, 2] * ry
+    uy = velocities[p, 1] + omegas[p, 2] * rx - omegas[p, 0] * rz
+    uz = velocities[p, 2] + omegas[p, 0] * ry - omegas[p, 1] * rx
+    return ux, uy, uz
+
+
 @njit(cache=True, parallel=True)
-def node_solid_state(cov_node, cov_start, cov_entry, entry_owner, entry_eps, positions,
-                     velocities, omegas, nx, ny, nz, px, py, pz, tau, weighting, n_cov,
-                     cov_bsum, cov_us, entry_b, node_b, node_us):
+def node_solid_state(offsets, counts, entry_node, entry_cov, entry_ijk, cov_start,
+                     cov_entry, entry_owner, entry_eps, positions, velocities, omegas,
+                     nx, ny, nz, px, py, pz, tau, weighting, n_cov, cov_bsum, cov_us,
+                     entry_b, node_b, node_us):
     """Per-node sum of B_d and B-weighted solid velocity (modified IMB, Owen et al. 2011).
 
     ``B_d`` is Eq. 15 (``weighting == 0``) or Eq. 16 (``weighting == 1``) of the entry's
     eps_d; ``u_s = sum_d B_d (v_d + omega_d x r_d) / sum_d B_d``.  Where overlapping
     particles give ``sum_d B_d > 1`` every B_d at that node is divided by the sum, so
-    the node is at most fully solid.  Parallel over covered nodes (each node owns its
-    entries through the ``cov_start`` / ``cov_entry`` table, so no two threads write
-    the same element).
+    the node is at most fully solid.
+
+    Two parallel passes, neither with write races: (1) over particles, the entries that
+    are the only one at their node (almost all of them: footprints overlap only where
+    particles nearly touch) write their node directly, ``B = B_d`` (<= 1) and
+    ``u_s = v_d + omega_d x r_d``, reading the particle's state once and its entries in
+    order; (2) over covered nodes, those holding several entries sum them through the
+    ``cov_start`` / ``cov_entry`` table (each node owns its entries).
 
     Parameters
     ----------
-    cov_node, cov_start, cov_entry : covered nodes and their entries (:func:`build_covered`).
+    offsets, counts, entry_node : entry slots (see module docstring).
+    entry_cov : (offsets[-1],) int64, covered index of each entry (:func:`build_covered`).
+    entry_ijk : (3, offsets[-1]) int32, node coordinates (:func:`entry_coordinates`).
+    cov_start, cov_entry : the node -> entries table (:func:`build_covered`).
     entry_owner : (offsets[-1],) int64, the particle of each entry slot.
     entry_eps : (offsets[-1],) float64, eps_d of each entry.
     positions, velocities, omegas : (n, 3) float64, lattice units.
@@ -484,17 +534,39 @@ def node_solid_state(cov_node, cov_start, cov_entry, entry_owner, entry_eps, pos
     node_us : (3, nz * ny * nx) float64, output: ``cov_us`` on the grid.
     """
     tm = tau - 0.5
-    nxy = nx * ny
+    for p in prange(counts.size):
+        s = offsets[p]
+        for e in range(s, s + counts[p]):
+            c = entry_cov[e]
+            if cov_start[c + 1] - cov_start[c] != 1:
+                continue
+            eps = entry_eps[e]
+            if weighting == 0:
+                b = eps
+            else:
+                b = eps * tm / ((1.0 - eps) + tm)
+            ux, uy, uz = _entry_velocity(e, p, entry_ijk, positions, velocities, omegas,
+                                         nx, ny, nz, px, py, pz)
+            node = entry_node[e]
+            entry_b[e] = b
+            cov_bsum[c] = b
+            cov_us[0, c] = ux
+            cov_us[1, c] = uy
+            cov_us[2, c] = uz
+            node_b[node] = b
+            node_us[0, node] = ux
+            node_us[1, node] = uy
+            node_us[2, node] = uz
     for c in prange(n_cov):
-        node = cov_node[c]
-        k = node // nxy
-        j = (node - k * nxy) // nx
-        i = node - k * nxy - j * nx
+        t0 = cov_start[c]
+        t1 = cov_start[c + 1]
+        if t1 - t0 == 1:
+            continue
         bs = 0.0
         sx = 0.0
         sy = 0.0
         sz = 0.0
-        for t in range(cov_start[c], cov_start[c + 1]):
+        for t in range(t0, t1):
             e = cov_entry[t]
             p = entry_owner[e]
             eps = entry_eps[e]
@@ -503,12 +575,8 @@ def node_solid_state(cov_node, cov_start, cov_entry, entry_owner, entry_eps, pos
             else:
                 b = eps * tm / ((1.0 - eps) + tm)
             entry_b[e] = b
-            rx = _min_image(i + 0.5 - positions[p, 0], nx, px)
-            ry = _min_image(j + 0.5 - positions[p, 1], ny, py)
-            rz = _min_image(k + 0.5 - positions[p, 2], nz, pz)
-            ux = velocities[p, 0] + omegas[p, 1] * rz - omegas[p, 2] * ry
-            uy = velocities[p, 1] + omegas[p, 2] * rx - omegas[p, 0] * rz
-            uz = velocities[p, 2] + omegas[p, 0] * ry - omegas[p, 1] * rx
+            ux, uy, uz = _entry_velocity(e, p, entry_ijk, positions, velocities, omegas,
+                                         nx, ny, nz, px, py, pz)
             bs += b
             sx += b * ux
             sy += b * uy
@@ -518,9 +586,10 @@ def node_solid_state(cov_node, cov_start, cov_entry, entry_owner, entry_eps, pos
             sy /= bs
             sz /= bs
         if bs > 1.0:
-            for t in range(cov_start[c], cov_start[c + 1]):
+            for t in range(t0, t1):
                 entry_b[cov_entry[t]] /= bs
             bs = 1.0
+        node = entry_node[cov_entry[t0]]
         cov_bsum[c] = bs
         cov_us[0, c] = sx
         cov_us[1, c] = sy
@@ -858,6 +927,111 @@ def _store_mom_row(m, tid, k, j, solid, node_mom):
         node_mom[2, k, j, i] = 0.0 if sol else m[tid, 10, i]
 
 
+@njit(inline="always", **_ROPTS)
+def _imb_pair(f_dst, fp, fn, p, n, k, j, i, rho, ux, uy, uz, base_u, vx, vy, vz, base_s,
+              b, omb, fob, sx, sy, sz, w, gc, a1, a2, a3, a4, a5):
+    """Write ``f*_p, f*_n`` of one node by Eq. 14 (the arithmetic of
+    :func:`_collide_pair_imb`); returns ``Omega_p - Omega_n``.
+
+    ``base_u = 1 - 3/2 u.u``, ``base_s = 1 - 3/2 u_s.u_s``, ``omb = (1 - B) / tau``,
+    ``fob = (1 - B) rho``, ``gc = A' c_p . G`` with ``A' = 1/10``.
+    """
+    wr = w * rho
+    cu = sx * ux + sy * uy + sz * uz
+    sym = wr * (base_u + 4.5 * cu * cu)
+    asym = wr * 3.0 * cu
+    cs = sx * vx + sy * vy + sz * vz
+    ssym = wr * (base_s + 4.5 * cs * cs)
+    sasym = wr * 3.0 * cs
+    fe_p = sym + asym
+    fe_n = sym - asym
+    fs_p = ssym + sasym
+    fs_n = ssym - sasym
+    o_p = a1 * fn + a2 * fp + a3 * fs_p + a4 * fs_n + a5 * fe_n
+    o_n = a1 * fp + a2 * fn + a3 * fs_n + a4 * fs_p + a5 * fe_p
+    force = fob * gc
+    f_dst[p, k, j, i] = fp - omb * (fp - fe_p) + b * o_p + force
+    f_dst[n, k, j, i] = fn - omb * (fn - fe_n) + b * o_n - force
+    return o_p - o_n
+
+
+@njit(inline="always", **_ROPTS)
+def _imb_row(f_src, f_dst, k, j, km, kp, jm, jp, node_b, node_us, node_mom, om, w0, wa, wd,
+             gx, gy, gz, a1, a2, a3, a4, a5):
+    """Stream + Eq. 14 along one x row whose 3 x 3 source rows hold no wall node (x
+    periodic), in one loop: 15 population loads, B and u_s, 15 population stores and
+    ``sum_i Omega_i^s c_i`` per node, nothing through scratch (vectorises like
+    :func:`lbm.kernels._fused_row`; checked: packed FMA on ymm).
+
+    Every node of the row takes Eq. 14; ``B = 0`` at its uncovered nodes reduces it to
+    Eq. 9.  Arithmetic is float64 whatever the population dtype.
+    """
+    nx = f_src.shape[3]
+    ga = 0.1 * gx
+    gb = 0.1 * gy
+    gcz = 0.1 * gz
+    g7 = 0.1 * (gx + gy + gz)
+    g9 = 0.1 * (gx + gy - gz)
+    g11 = 0.1 * (gx - gy + gz)
+    g13 = 0.1 * (-gx + gy + gz)
+    a12 = a1 + a2
+    a34 = a3 + a4
+    for i in range(nx):
+        im = i - 1 if i > 0 else nx - 1
+        ip = i + 1 if i < nx - 1 else 0
+        f0 = np.float64(f_src[0, k, j, i])
+        f1 = np.float64(f_src[1, k, j, im])
+        f2 = np.float64(f_src[2, k, j, ip])
+        f3 = np.float64(f_src[3, k, jm, i])
+        f4 = np.float64(f_src[4, k, jp, i])
+        f5 = np.float64(f_src[5, km, j, i])
+        f6 = np.float64(f_src[6, kp, j, i])
+        f7 = np.float64(f_src[7, km, jm, im])
+        f8 = np.float64(f_src[8, kp, jp, ip])
+        f9 = np.float64(f_src[9, kp, jm, im])
+        f10 = np.float64(f_src[10, km, jp, ip])
+        f11 = np.float64(f_src[11, km, jp, im])
+        f12 = np.float64(f_src[12, kp, jm, ip])
+        f13 = np.float64(f_src[13, km, jm, ip])
+        f14 = np.float64(f_src[14, kp, jp, im])
+        rho = (f0 + f1 + f2 + f3 + f4 + f5 + f6 + f7 + f8 + f9 + f10 + f11 + f12
+               + f13 + f14)
+        inv = 1.0 / rho
+        ux = (f1 - f2 + f7 - f8 + f9 - f10 + f11 - f12 - f13 + f14) * inv
+        uy = (f3 - f4 + f7 - f8 + f9 - f10 - f11 + f12 + f13 - f14) * inv
+        uz = (f5 - f6 + f7 - f8 - f9 + f10 + f11 - f12 + f13 - f14) * inv
+        b = node_b[k, j, i]
+        vx = node_us[0, k, j, i]
+        vy = node_us[1, k, j, i]
+        vz = node_us[2, k, j, i]
+        base_u = 1.0 - 1.5 * (ux * ux + uy * uy + uz * uz)
+        base_s = 1.0 - 1.5 * (vx * vx + vy * vy + vz * vz)
+        ob = 1.0 - b
+        omb = om * ob
+        fob = ob * rho
+        fe0 = w0 * rho * base_u
+        fs0 = w0 * rho * base_s
+        o0 = a12 * f0 + a34 * fs0 + a5 * fe0
+        f_dst[0, k, j, i] = f0 - omb * (f0 - fe0) + b * o0
+        d1 = _imb_pair(f_dst, f1, f2, 1, 2, k, j, i, rho, ux, uy, uz, base_u, vx, vy, vz,
+                       base_s, b, omb, fob, 1.0, 0.0, 0.0, wa, ga, a1, a2, a3, a4, a5)
+        d3 = _imb_pair(f_dst, f3, f4, 3, 4, k, j, i, rho, ux, uy, uz, base_u, vx, vy, vz,
+                       base_s, b, omb, fob, 0.0, 1.0, 0.0, wa, gb, a1, a2, a3, a4, a5)
+        d5 = _imb_pair(f_dst, f5, f6, 5, 6, k, j, i, rho, ux, uy, uz, base_u, vx, vy, vz,
+                       base_s, b, omb, fob, 0.0, 0.0, 1.0, wa, gcz, a1, a2, a3, a4, a5)
+        d7 = _imb_pair(f_dst, f7, f8, 7, 8, k, j, i, rho, ux, uy, uz, base_u, vx, vy, vz,
+                       base_s, b, omb, fob, 1.0, 1.0, 1.0, wd, g7, a1, a2, a3, a4, a5)
+        d9 = _imb_pair(f_dst, f9, f10, 9, 10, k, j, i, rho, ux, uy, uz, base_u, vx, vy, vz,
+                       base_s, b, omb, fob, 1.0, 1.0, -1.0, wd, g9, a1, a2, a3, a4, a5)
+        d11 = _imb_pair(f_dst, f11, f12, 11, 12, k, j, i, rho, ux, uy, uz, base_u, vx, vy,
+                        vz, base_s, b, omb, fob, 1.0, -1.0, 1.0, wd, g11, a1, a2, a3, a4, a5)
+        d13 = _imb_pair(f_dst, f13, f14, 13, 14, k, j, i, rho, ux, uy, uz, base_u, vx, vy,
+                        vz, base_s, b, omb, fob, -1.0, 1.0, 1.0, wd, g13, a1, a2, a3, a4, a5)
+        node_mom[0, k, j, i] = d1 + d7 + d9 + d11 - d13
+        node_mom[1, k, j, i] = d3 + d7 + d9 - d11 + d13
+        node_mom[2, k, j, i] = d5 + d7 - d9 + d11 + d13
+
+
 @njit(parallel=True, **_ROPTS)
 def stream_collide_imb_rows(f_src, f_dst, solid, tau, gx, gy, gz, px, py, pz, node_b,
                             node_us, row_cov, operator, node_mom, scratch_f, scratch_m):
@@ -909,13 +1083,25 @@ def stream_collide_imb_rows(f_src, f_dst, solid, tau, gx, gy, gz, px, py, pz, no
         tid = numba.get_thread_id()
         km = k - 1 if k > 0 else nz - 1
         kp = k + 1 if k < nz - 1 else 0
-        ozm = (k == 0) and npz
-        ozp = (k == nz - 1) and npz
+        # bitwise & / | on the face flags (short-circuit and/or kept LLVM from
+        # vectorising the fused row loops, see lbm.kernels.stream_collide_pull)
+        ozm = (k == 0) & npz
+        ozp = (k == nz - 1) & npz
         for j in range(ny):
             jm = j - 1 if j > 0 else ny - 1
             jp = j + 1 if j < ny - 1 else 0
-            oym = (j == 0) and npy
-            oyp = (j == ny - 1) and npy
+            oym = (j == 0) & npy
+            oyp = (j == ny - 1) & npy
+            face = oym | oyp | ozm | ozp
+            if px & (face == False) and _rows_fluid(solid, km, k, kp, jm, j, jp):
+                if row_cov[k, j] == 0:
+                    _fused_row(f_src, f_dst, k, j, km, kp, jm, jp, om, 1.0 - om, w0, wa, wd,
+                               0.0, 0.0, 0.0, 0.1, 0.1, 0.0, gx, gy, gz, 1.0, 0.0, -1.0,
+                               1.5, 3.0, 4.5, 9.0)
+                else:
+                    _imb_row(f_src, f_dst, k, j, km, kp, jm, jp, node_b, node_us, node_mom,
+                             om, w0, wa, wd, gx, gy, gz, a1, a2, a3, a4, a5)
+                continue
             _pull_row_imb(t, tid, 0, f_src, 0, k, j, k, j, solid, 0, px, False)
             _pull_row_imb(t, tid, 1, f_src, 2, k, j, k, j, solid, 1, px, False)
             _pull_row_imb(t, tid, 2, f_src, 1, k, j, k, j, solid, -1, px, False)
@@ -923,14 +1109,14 @@ def stream_collide_imb_rows(f_src, f_dst, solid, tau, gx, gy, gz, px, py, pz, no
             _pull_row_imb(t, tid, 4, f_src, 3, k, j, k, jp, solid, 0, px, oyp)
             _pull_row_imb(t, tid, 5, f_src, 6, k, j, km, j, solid, 0, px, ozm)
             _pull_row_imb(t, tid, 6, f_src, 5, k, j, kp, j, solid, 0, px, ozp)
-            _pull_row_imb(t, tid, 7, f_src, 8, k, j, km, jm, solid, 1, px, oym or ozm)
-            _pull_row_imb(t, tid, 8, f_src, 7, k, j, kp, jp, solid, -1, px, oyp or ozp)
-            _pull_row_imb(t, tid, 9, f_src, 10, k, j, kp, jm, solid, 1, px, oym or ozp)
-            _pull_row_imb(t, tid, 10, f_src, 9, k, j, km, jp, solid, -1, px, oyp or ozm)
-            _pull_row_imb(t, tid, 11, f_src, 12, k, j, km, jp, solid, 1, px, oyp or ozm)
-            _pull_row_imb(t, tid, 12, f_src, 11, k, j, kp, jm, solid, -1, px, oym or ozp)
-            _pull_row_imb(t, tid, 13, f_src, 14, k, j, km, jm, solid, -1, px, oym or ozm)
-            _pull_row_imb(t, tid, 14, f_src, 13, k, j, kp, jp, solid, 1, px, oyp or ozp)
+            _pull_row_imb(t, tid, 7, f_src, 8, k, j, km, jm, solid, 1, px, oym | ozm)
+            _pull_row_imb(t, tid, 8, f_src, 7, k, j, kp, jp, solid, -1, px, oyp | ozp)
+            _pull_row_imb(t, tid, 9, f_src, 10, k, j, kp, jm, solid, 1, px, oym | ozp)
+            _pull_row_imb(t, tid, 10, f_src, 9, k, j, km, jp, solid, -1, px, oyp | ozm)
+            _pull_row_imb(t, tid, 11, f_src, 12, k, j, km, jp, solid, 1, px, oyp | ozm)
+            _pull_row_imb(t, tid, 12, f_src, 11, k, j, kp, jm, solid, -1, px, oym | ozp)
+            _pull_row_imb(t, tid, 13, f_src, 14, k, j, km, jm, solid, -1, px, oym | ozm)
+            _pull_row_imb(t, tid, 14, f_src, 13, k, j, kp, jp, solid, 1, px, oyp | ozp)
             _moments_row_imb(t, m, tid)
             if row_cov[k, j] == 0:
                 _collide_rest(f_dst, t, m, tid, k, j, solid, om, w0, a1, a2, a3, a4, a5,
@@ -1054,7 +1240,7 @@ def stream_collide_imb_reference(f_src, tau, accel, periodic, bsum, us, operator
 # ---------------------------------------------------------------------------------------
 
 @njit(cache=True, parallel=True)
-def particle_force_torque(offsets, counts, entry_node, entry_cov, entry_b, cov_mom,
+def particle_force_torque(offsets, counts, entry_ijk, entry_cov, entry_b, cov_mom,
                           positions, nx, ny, nz, px, py, pz, force, torque):
     """Hydrodynamic force (Eq. 20) and torque (Eq. 21) on every particle, lattice units.
 
@@ -1064,13 +1250,14 @@ def particle_force_torque(offsets, counts, entry_node, entry_cov, entry_b, cov_m
 
     Parameters
     ----------
-    offsets, counts, entry_node, entry_cov, entry_b : entries (module docstring).
-    cov_mom : (3, n_cov) float64.
+    offsets, counts, entry_cov, entry_b : entries (module docstring).
+    entry_ijk : (3, offsets[-1]) int32, node coordinates (:func:`entry_coordinates`).
+    cov_mom : (3, n_cov) float64, indexed by ``entry_cov`` (the rows kernel passes the
+        flat ``node_mom`` with ``entry_node`` as ``entry_cov``).
     positions : (n, 3) float64, lattice units.
     nx, ny, nz, px, py, pz : grid size and periodic axes.
     force, torque : (n, 3) float64, output (momentum per time step, lattice units).
     """
-    nxy = nx * ny
     for p in prange(counts.size):
         fx = 0.0
         fy = 0.0
@@ -1085,13 +1272,9 @@ def particle_force_torque(offsets, counts, entry_node, entry_cov, entry_b, cov_m
             ex = -b * cov_mom[0, c]
             ey = -b * cov_mom[1, c]
             ez = -b * cov_mom[2, c]
-            node = entry_node[e]
-            k = node // nxy
-            j = (node - k * nxy) // nx
-            i = node - k * nxy - j * nx
-            rx = _min_image(i + 0.5 - positions[p, 0], nx, px)
-            ry = _min_image(j + 0.5 - positions[p, 1], ny, py)
-            rz = _min_image(k + 0.5 - positions[p, 2], nz, pz)
+            rx = _min_image(entry_ijk[0, e] + 0.5 - positions[p, 0], nx, px)
+            ry = _min_image(entry_ijk[1, e] + 0.5 - positions[p, 1], ny, py)
+            rz = _min_image(entry_ijk[2, e] + 0.5 - positions[p, 2], nz, pz)
             fx += ex
             fy += ey
             fz += ez
@@ -1376,6 +1559,7 @@ class IMBCoupling:
         self.entry_b = np.zeros(total)
         self.entry_cov = np.zeros(total, dtype=np.int64)
         self.entry_owner = np.repeat(np.arange(n, dtype=np.int64), caps)
+        self.entry_ijk = np.zeros((3, total), dtype=np.int32)
         self.cov_entry = np.zeros(total, dtype=np.int64)
         ncap = min(total, self.cov_index.size)
         self.cov_start = np.zeros(ncap + 1, dtype=np.int64)
@@ -1430,6 +1614,8 @@ class IMBCoupling:
             update_footprints(self.positions, self.radii, which, self.offsets, self.counts,
                               self.entry_node, self.entry_eps, nx, ny, nz, px, py, pz,
                               self.method_code, self.subcells)
+            entry_coordinates(which, self.offsets, self.counts, self.entry_node, nx, ny,
+                              self.entry_ijk)
             self._mapped[which] = self.positions[which]
         self.n_cov = build_covered(self.offsets, self.counts, self.entry_node, self.entry_cov,
                                    self.cov_index.reshape(-1), self.cov_node, self.n_cov,
@@ -1442,7 +1628,8 @@ class IMBCoupling:
         nz, ny, nx = self.shape
         px, py, pz = self.periodic
         t0 = time.perf_counter()
-        node_solid_state(self.cov_node, self.cov_start, self.cov_entry, self.entry_owner,
+        node_solid_state(self.offsets, self.counts, self.entry_node, self.entry_cov,
+                         self.entry_ijk, self.cov_start, self.cov_entry, self.entry_owner,
                          self.entry_eps, self.positions, self.velocities, self.omegas,
                          nx, ny, nz, px, py, pz, self.tau, self.weighting_code, self.n_cov,
                          self.cov_bsum, self.cov_us, self.entry_b, self.node_b.reshape(-1),
@@ -1484,7 +1671,7 @@ class IMBCoupling:
                                     px, py, pz, self.node_b, self.node_us, self.row_cov,
                                     self.operator_code, self.node_mom, self._scratch_f,
                                     self._scratch_m)
-            particle_force_torque(self.offsets, self.counts, self.entry_node,
+            particle_force_torque(self.offsets, self.counts, self.entry_ijk,
                                   self.entry_node, self.entry_b, self.node_mom.reshape(3, -1),
                                   self.positions, nx, ny, nz, px, py, pz, self.force,
                                   self.torque)
@@ -1492,7 +1679,7 @@ class IMBCoupling:
             stream_collide_imb(f_src, f_dst, self.tau, g[0], g[1], g[2], px, py, pz,
                                self.cov_index, self.cov_bsum, self.cov_us, self.operator_code,
                                self.cov_mom, self._scratch)
-            particle_force_torque(self.offsets, self.counts, self.entry_node, self.entry_cov,
+            particle_force_torque(self.offsets, self.counts, self.entry_ijk, self.entry_cov,
                                   self.entry_b, self.cov_mom, self.positions, nx, ny, nz,
                                   px, py, pz, self.force, self.torque)
 
