@@ -8,13 +8,46 @@ exact; the reported ``a_over_dx`` is that radius.
 
 Normalisation (the pitfall of /work/shared/reference/validation.md Sec. 1)
 -------------------------------------------------------------------------
-Zick & Homsy's F is the whole force of the fluid on a sphere, which balances the mean
-pressure gradient over the *whole* cell, ``F = -dp/dx L^3``; the superficial velocity is
-``U = (1/L^3) int_fluid u dV``.  Here the body force acts on the fluid only, so the
-measured IMB force (Eq. 20) balances ``G sum_n (1 - B_n)``: the equivalent pressure
-gradient is G and ``F_ZH = F_IMB L^3 / sum_n (1 - B_n)`` (at steady state exactly
-``G L^3``).  ``U`` is the total fluid momentum over the total mass (all nodes), i.e. the
-superficial velocity, not divided by (1 - phi).  ``K = F_ZH / (6 pi mu a U)``.
+Zick & Homsy drive the flow by a mean pressure gradient ``beta = -dp/dx``; the
+pressure is ``p = -beta x + p'`` with ``p'`` periodic.  Their F is the whole force of the
+fluid on a sphere and the momentum balance of the fluid in one cell gives
+``F = beta L^3`` (``beta V_f`` on the fluid plus the ``beta V_s`` that the linear part of
+p exerts on the sphere surface).  Here the driving is a body force on the fluid and the
+pressure is periodic: the velocity field is the same for ``g = beta``, but the force the
+fluid exerts on the sphere lacks the ``beta V_s`` part, ``F' = beta V_f = beta (1 - phi)
+L^3``.  The IMB force (Eq. 20, the momentum the solid term takes from the fluid) is that
+``F'``, so ``F_ZH = F_IMB / (1 - phi)`` with the exact phi of the cell.  It is *not*
+``G L^3 = F_IMB L^3 / sum_n (1 - B_n)``: Eq. 14 forces the fluid with weight
+``1 - B_n``, and with the Noble-Torczynski weighting ``B_n < eps_n`` at partly covered
+nodes, so ``sum (1 - B)`` exceeds the fluid volume (measured ``sum B / V_s - 1`` =
+-47 % at a/dx = 2, -12 % at 8, tau 0.6).  That normalisation hid the extra body force
+put on the partly covered shell (which ends up in F_IMB) and read the NT drag up to
+9 points of K low; for B = eps both agree to the sub-cell error (< 0.4 %).
+
+``U`` is the superficial velocity, the volume flux per unit cross-section of the whole
+cell (not divided by 1 - phi).  On the lattice it is the total momentum over the total
+mass: the mass crossing the plane between x columns i and i+1 in one step is
+``sum_{c_x > 0} f*_q(i) - sum_{c_x < 0} f*_q(i+1)`` (post-collision populations), and
+the mean of that over the planes is exactly ``sum f* c_x`` (a telescoping sum; measured,
+the planes carry the same flux to 3e-6 of it, continuity).  The half-force shift
+``- G / 2`` of the solver's velocity does not apply to this total: at steady state the
+net force on the fluid (body force minus the IMB force) is zero, so pre- and
+post-collision momenta agree; subtracting only ``G sum (1 - B) / 2`` would ignore the
+solid term and shifts K by 0.8 % at a/dx = 8 (phi = 0.216).  A (1 - eps)-weighted node
+mean is not the flux (it moved K by +0.3 % at a/dx = 8).  ``K = F_ZH / (6 pi mu a U)``.
+
+Steady state
+------------
+The slowest mode is the mean flow itself: ``M dU/dt = G sum (1 - B) - F``, relaxing with
+``T = rho L^3 / (6 pi mu a K) = L^3 / (6 pi nu a K)`` steps (~ a^2 / nu: 7900 steps at
+phi = 0.027, a/dx = 8, tau = 0.6), far longer than the viscous time L^2/nu of the
+local flow.  K = F/U drifts with that time and can pass a stationary point on its way,
+so "K unchanged over 100 steps" alone stopped such a run (phi = 0.027, a/dx = 6, NT) at
+25000 steps and -0.20 % error with the fluid still accelerating (force balance -0.53 %).
+The run therefore starts from the target superficial velocity (the steady Stokes state is
+unique, so the start only shortens the transient) and is steady only when K is
+stationary *and* the momentum balance ``F_IMB = G sum (1 - B)`` holds to ``balance_tol``:
+for an exponential approach the remaining relative change of U equals that imbalance.
 """
 
 from __future__ import annotations
@@ -43,6 +76,11 @@ RADII: tuple[float, ...] = (2.0, 3.0, 4.0, 6.0, 8.0)
 #: B = eps the error at a/dx = 4 goes from +54 % (tau 0.6) over +10 % (0.8) to -6 % (1.0);
 #: with Noble-Torczynski from -5 % (0.6) over -11 % (0.8) to -18 % (1.0).  Each weighting
 #: is therefore run near the tau where it converges from below with the smallest error.
+#: (The NT numbers are from the former ``F L^3 / sum (1 - B)`` normalisation, which read
+#: NT low; with ``F / (1 - phi)`` NT at tau 0.6 is +1.0 % at a/dx = 4, phi = 0.216.)  Both
+#: were picked by the error at a/dx = 4, i.e. where the low-resolution (negative) and
+#: first-order (positive) errors cancel, which puts a zero crossing of the signed error
+#: near a/dx = 4-6: see the issue-#4 notes in tests/validation/test_imb_drag.py.
 DEFAULT_TAU: dict[str, float] = {"epsilon": 1.0, "noble_torczynski": 0.6}
 
 
@@ -50,7 +88,8 @@ def drag_array_case(phi: float, a_over_dx: float, weighting: str = "noble_torczy
                     tau: float | None = None, operator: str = "nbb",
                     offset: Sequence[float] = (0.0, 0.0, 0.0), subcells: int = 8,
                     reynolds_velocity: float = 1e-4, tol: float = 1e-5,
-                    check_every: int = 100, max_steps: int = 200_000) -> dict:
+                    balance_tol: float = 1e-4, check_every: int = 100,
+                    max_steps: int = 400_000) -> dict:
     """Steady drag factor K of a simple cubic array (one sphere per periodic cell).
 
     Parameters
@@ -63,9 +102,11 @@ def drag_array_case(phi: float, a_over_dx: float, weighting: str = "noble_torczy
     subcells : sub-points per cell edge of the solid-fraction estimate.
     reynolds_velocity : target superficial velocity (lattice units) used to choose G;
         1e-4 keeps Re = 2 a U / nu below 0.02 (Stokes flow).
-    tol : steady when K changes by less than ``tol`` (relative) over ``check_every``
-        steps on two consecutive checks; with the slowest decay times here (< 2000
-        steps) the remaining error is then below ~ tol * 20 = 2e-4 of K.
+    tol : K is stationary when it changes by less than ``tol`` (relative) over
+        ``check_every`` steps on two consecutive checks.
+    balance_tol : and steady only when also ``|F_IMB / (G sum (1 - B)) - 1| < balance_tol``
+        (the mean-flow mode, see the module docstring: the remaining relative change of
+        U is about this imbalance, so 1e-4 leaves < 0.01 % in K).
     max_steps : give up (``converged`` False) after this many steps.
 
     Returns
@@ -88,9 +129,14 @@ def drag_array_case(phi: float, a_over_dx: float, weighting: str = "noble_torczy
     mu = (tau - 0.5) / 3.0
     g = reynolds_velocity * 6.0 * math.pi * mu * a * k_ref / n**3
     accel = (g, 0.0, 0.0)
-    f = equilibrium(np.ones(shape), np.zeros((3, *shape)))
-    f2 = np.empty_like(f)
     fluid_weight = float((1.0 - cp.weight_field()).sum())
+    # start at the target superficial velocity (uniform in the fluid, weight 1 - B): only
+    # the transient of the mean-flow mode gets shorter, the steady state is unique
+    u0 = np.zeros((3, *shape))
+    u0[0] = reynolds_velocity * n**3 / fluid_weight * (1.0 - cp.weight_field())
+    f = equilibrium(np.ones(shape), u0)
+    f2 = np.empty_like(f)
+    fluid_volume = (1.0 - phi) * n**3  # exact: a is set from n so that phi is exact
     cx = C[:, 0].astype(float)
     t0 = time.perf_counter()
     k_prev = math.nan
@@ -104,11 +150,14 @@ def drag_array_case(phi: float, a_over_dx: float, weighting: str = "noble_torczy
             f, f2 = f2, f
         steps += check_every
         u_sup = float(np.tensordot(cx, f, axes=(0, 0)).sum() / f.sum())
-        f_zh = cp.force[0, 0] * n**3 / fluid_weight
+        # F_ZH = F_IMB / (1 - phi): the body-force problem lacks the beta V_s part
+        f_zh = cp.force[0, 0] * n**3 / fluid_volume
         k_val = f_zh / (6.0 * math.pi * mu * a * u_sup)
         if not math.isfinite(k_val):
             raise FloatingPointError(f"drag case phi={phi} a={a}: K not finite at step {steps}")
-        calm = calm + 1 if abs(k_val - k_prev) < tol * abs(k_val) else 0
+        balance = cp.force[0, 0] / (g * fluid_weight) - 1.0
+        stationary = abs(k_val - k_prev) < tol * abs(k_val)
+        calm = calm + 1 if stationary and abs(balance) < balance_tol else 0
         k_prev = k_val
         if calm >= 2:
             converged = True

@@ -29,8 +29,8 @@ def test_drag_converges_with_resolution_dense_array(weighting):
     assert errors[2] < 0.08
     for r in rows:
         # at steady state the particle force balances the body force on the fluid; the
-        # residual is the unconverged transient (tol 1e-5 per 100 steps)
-        assert abs(r["force_balance"]) < 1e-3
+        # run only stops once the imbalance is below balance_tol = 1e-4 (mean-flow mode)
+        assert abs(r["force_balance"]) < 1e-4
 
 
 @pytest.mark.parametrize("weighting", [
@@ -50,10 +50,26 @@ def test_drag_independent_of_position_in_cell(weighting):
 @pytest.mark.parametrize("weighting", WEIGHTINGS)
 @pytest.mark.parametrize("phi", PHIS)
 def test_zick_homsy_full_table(phi, weighting):
+    """Issue #4: |error of K| at a/dx = 2, 3, 4, 6, 8 falls with a/dx and is <= 3 % at 8.
+
+    Known to fail for B = eps (tau 1.0) on the monotone fall: its signed error crosses
+    zero between a/dx = 4 and 6 (-5.8 % -> 0.0 % at phi = 0.216) and keeps rising to a
+    +3.6 % maximum near a/dx = 12 (+3.4 % at 16) before the positive first-order
+    (effective-radius) term falls as 1/a.  That is the scheme at this tau, not the
+    measurement (steady to the momentum balance, flux-based U, F_IMB / (1 - phi)); see
+    the module docstring of :mod:`lbm.imb_validation`.  The assertion is kept as the
+    issue states it.
+    """
     rows = [drag_array_case(phi, a, weighting) for a in RADII]
     errors = [abs(r["rel_error"]) for r in rows]
+    # every K is a steady state: K stationary and the fluid no longer accelerating
     assert all(r["converged"] for r in rows)
-    # the error falls monotonically with resolution ...
+    for r in rows:
+        # the remaining relative change of U is about the momentum imbalance (mean-flow
+        # mode); the run stops below 1e-4 of it, so K is steady to < 0.01 %
+        assert abs(r["force_balance"]) < 1e-4
+    # the error falls monotonically with resolution (the issue's convergence requirement,
+    # strict: no tolerance) ...
     assert all(e1 > e2 for e1, e2 in itertools.pairwise(errors)), errors
     # ... and is within 3 % at a/dx = 8 (the issue's accuracy requirement)
     assert errors[-1] <= 0.03, errors
