@@ -12,17 +12,20 @@ Zick & Homsy drive the flow by a mean pressure gradient ``beta = -dp/dx``; the
 pressure is ``p = -beta x + p'`` with ``p'`` periodic.  Their F is the whole force of the
 fluid on a sphere and the momentum balance of the fluid in one cell gives
 ``F = beta L^3`` (``beta V_f`` on the fluid plus the ``beta V_s`` that the linear part of
-p exerts on the sphere surface).  Here the driving is a body force on the fluid and the
-pressure is periodic: the velocity field is the same for ``g = beta``, but the force the
-fluid exerts on the sphere lacks the ``beta V_s`` part, ``F' = beta V_f = beta (1 - phi)
-L^3``.  The IMB force (Eq. 20, the momentum the solid term takes from the fluid) is that
-``F'``, so ``F_ZH = F_IMB / (1 - phi)`` with the exact phi of the cell.  It is *not*
-``G L^3 = F_IMB L^3 / sum_n (1 - B_n)``: Eq. 14 forces the fluid with weight
-``1 - B_n``, and with the Noble-Torczynski weighting ``B_n < eps_n`` at partly covered
-nodes, so ``sum (1 - B)`` exceeds the fluid volume (measured ``sum B / V_s - 1`` =
--47 % at a/dx = 2, -12 % at 8, tau 0.6).  That normalisation hid the extra body force
-put on the partly covered shell (which ends up in F_IMB) and read the NT drag up to
-9 points of K low; for B = eps both agree to the sub-cell error (< 0.4 %).
+p exerts on the sphere surface), so K is a statement about beta and U alone (the
+permeability of the array).  Here the driving is a body force G on the fluid and the
+pressure is periodic: away from the sphere the lattice momentum equation is
+``0 = -grad p' + mu lap u + G``, that of Zick & Homsy with ``beta = G``, so
+``F_ZH = G L^3``.  At steady state the IMB force (Eq. 20) balances the body force Eq. 14
+puts on the fluid, ``F_IMB = G sum_n (1 - B_n)``, so ``F_ZH = F_IMB L^3 / sum (1 - B)``
+(equal to ``G L^3`` to ``balance_tol``).  Not ``F_IMB / (1 - phi)``: that assumes the
+lattice forces exactly the geometric fluid volume, but with the Noble-Torczynski weighting
+``B_n < eps_n`` at partly covered nodes (measured ``sum B / V_s - 1`` = -47 % at a/dx = 2,
+-12 % at 8, tau 0.6) and the extra body force ``G sum (eps - B)`` on the partly covered
+shell goes straight into F_IMB; dividing by 1 - phi counts it as drag (+8.9 points of K
+at a/dx = 2, +4.9 at 6, phi = 0.216).  That excess is a property of the NT particle force
+(its 'buoyancy' under a body force), not of the drag at given beta.  For B = eps both
+agree to the sub-cell error (< 0.4 %).
 
 ``U`` is the superficial velocity, the volume flux per unit cross-section of the whole
 cell (not divided by 1 - phi).  On the lattice it is the total momentum over the total
@@ -76,9 +79,7 @@ RADII: tuple[float, ...] = (2.0, 3.0, 4.0, 6.0, 8.0)
 #: B = eps the error at a/dx = 4 goes from +54 % (tau 0.6) over +10 % (0.8) to -6 % (1.0);
 #: with Noble-Torczynski from -5 % (0.6) over -11 % (0.8) to -18 % (1.0).  Each weighting
 #: is therefore run near the tau where it converges from below with the smallest error.
-#: (The NT numbers are from the former ``F L^3 / sum (1 - B)`` normalisation, which read
-#: NT low; with ``F / (1 - phi)`` NT at tau 0.6 is +1.0 % at a/dx = 4, phi = 0.216.)  Both
-#: were picked by the error at a/dx = 4, i.e. where the low-resolution (negative) and
+#: Both were picked by the error at a/dx = 4, i.e. where the low-resolution (negative) and
 #: first-order (positive) errors cancel, which puts a zero crossing of the signed error
 #: near a/dx = 4-6: see the issue-#4 notes in tests/validation/test_imb_drag.py.
 DEFAULT_TAU: dict[str, float] = {"epsilon": 1.0, "noble_torczynski": 0.6}
@@ -136,7 +137,6 @@ def drag_array_case(phi: float, a_over_dx: float, weighting: str = "noble_torczy
     u0[0] = reynolds_velocity * n**3 / fluid_weight * (1.0 - cp.weight_field())
     f = equilibrium(np.ones(shape), u0)
     f2 = np.empty_like(f)
-    fluid_volume = (1.0 - phi) * n**3  # exact: a is set from n so that phi is exact
     cx = C[:, 0].astype(float)
     t0 = time.perf_counter()
     k_prev = math.nan
@@ -150,8 +150,8 @@ def drag_array_case(phi: float, a_over_dx: float, weighting: str = "noble_torczy
             f, f2 = f2, f
         steps += check_every
         u_sup = float(np.tensordot(cx, f, axes=(0, 0)).sum() / f.sum())
-        # F_ZH = F_IMB / (1 - phi): the body-force problem lacks the beta V_s part
-        f_zh = cp.force[0, 0] * n**3 / fluid_volume
+        # F_ZH = beta L^3 with beta = G, from the measured force (module docstring)
+        f_zh = cp.force[0, 0] * n**3 / fluid_weight
         k_val = f_zh / (6.0 * math.pi * mu * a * u_sup)
         if not math.isfinite(k_val):
             raise FloatingPointError(f"drag case phi={phi} a={a}: K not finite at step {steps}")

@@ -56,7 +56,7 @@ def test_zick_homsy_full_table(phi, weighting):
     zero between a/dx = 4 and 6 (-5.8 % -> 0.0 % at phi = 0.216) and keeps rising to a
     +3.6 % maximum near a/dx = 12 (+3.4 % at 16) before the positive first-order
     (effective-radius) term falls as 1/a.  That is the scheme at this tau, not the
-    measurement (steady to the momentum balance, flux-based U, F_IMB / (1 - phi)); see
+    measurement (steady to the momentum balance, flux-based U, F_ZH = G L^3); see
     the module docstring of :mod:`lbm.imb_validation`.  The assertion is kept as the
     issue states it.
     """
