@@ -57,8 +57,9 @@ def test_zick_homsy_full_table(phi, weighting):
     +3.6 % maximum near a/dx = 12 (+3.4 % at 16) before the positive first-order
     (effective-radius) term falls as 1/a.  That is the scheme at this tau, not the
     measurement (steady to the momentum balance, flux-based U, F_ZH = G L^3); see
-    the module docstring of :mod:`lbm.imb_validation`.  The assertion is kept as the
-    issue states it.
+    the module docstring of :mod:`lbm.imb_validation`.  NT (tau 0.6) at phi = 0.125 does the
+    same later: -0.13 % at a/dx = 6, +0.47 % at 8.  The assertion is kept as the issue
+    states it.
     """
     rows = [drag_array_case(phi, a, weighting) for a in RADII]
     errors = [abs(r["rel_error"]) for r in rows]
