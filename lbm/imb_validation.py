@@ -164,9 +164,9 @@ def drag_array_case(phi: float, a_over_dx: float, weighting: str = "noble_torczy
             break
     return {
         "phi": phi, "a_over_dx": a, "a_target": a_over_dx, "L": n, "weighting": weighting,
-        "operator": operator, "tau": tau, "K": k_val, "K_ref": k_ref,
-        "rel_error": (k_val - k_ref) / k_ref, "steps": steps, "converged": converged,
-        "force_balance": cp.force[0, 0] / (g * fluid_weight) - 1.0,
+        "operator": operator, "tau": tau, "K": float(k_val), "K_ref": k_ref,
+        "rel_error": float((k_val - k_ref) / k_ref), "steps": steps, "converged": converged,
+        "force_balance": float(cp.force[0, 0] / (g * fluid_weight) - 1.0),
         "seconds": time.perf_counter() - t0,
     }
 
@@ -236,7 +236,8 @@ def acceptance(rows: Sequence[dict]) -> list[dict]:
         out.append({"phi": phi, "weighting": w,
                     "a_targets": [r["a_target"] for r in sel], "abs_errors": errs,
                     "largest_a_target": sel[-1]["a_target"], "error_at_largest": errs[-1],
-                    "within_3_percent": errs[-1] <= 0.03,
-                    "falls_with_resolution": all(e1 > e2 for e1, e2 in itertools.pairwise(errs)),
+                    "within_3_percent": bool(errs[-1] <= 0.03),
+                    "falls_with_resolution": bool(all(e1 > e2 for e1, e2
+                                                      in itertools.pairwise(errs))),
                     "all_converged": all(r["converged"] for r in sel)})
     return out

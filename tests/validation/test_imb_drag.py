@@ -74,3 +74,26 @@ def test_zick_homsy_full_table(phi, weighting):
     assert all(e1 > e2 for e1, e2 in itertools.pairwise(errors)), errors
     # ... and is within 3 % at a/dx = 8 (the issue's accuracy requirement)
     assert errors[-1] <= 0.03, errors
+
+
+def test_validate_imb_json_output(capsys):
+    """`emlbdem validate imb --json` prints parseable JSON (numpy scalars converted)."""
+    import argparse
+    import json
+
+    from lbm import imb_validation
+    from lbm.analytic import zick_homsy_drag_factor
+
+    parser = argparse.ArgumentParser()
+    imb_validation.add_arguments(parser)
+    args = parser.parse_args(["--json", "--phi", "0.216", "--radii", "2,3",
+                              "--weighting", "noble_torczynski"])
+    assert imb_validation.main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert [r["a_target"] for r in out["rows"]] == [2.0, 3.0]
+    assert all(r["converged"] and r["K_ref"] == zick_homsy_drag_factor(0.216)
+               for r in out["rows"])
+    (item,) = out["acceptance"]
+    assert item["weighting"] == "noble_torczynski" and isinstance(item["within_3_percent"], bool)
+    # the a/dx = 2 -> 3 errors of this series (README: -32 %, -13.5 %) fall
+    assert item["falls_with_resolution"] is True
