@@ -57,8 +57,10 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from lbm.kernels import _fused_row, _rows_fluid
+from lbm.kernels import _fused_row, _pull_row, _rows_fluid
 from lbm.lattice import OPPOSITE, C, W
+from lbm.solver import DTYPES as SOLVER_DTYPES
+from lbm.solver import check_dtype
 
 #: Weightings B_d(eps_d): Eq. 15 and Noble & Torczynski's Eq. 16.
 WEIGHTINGS: tuple[str, ...] = ("epsilon", "noble_torczynski")
@@ -79,8 +81,8 @@ KERNELS: tuple[str, ...] = ("rows", "fused")
 #: the motion of the oscillating-sphere validation (|X| = 0.05 a at a/dx = 3), so the
 #: default stays 0 (exact) and callers whose particles travel opt in.
 SUGGESTED_REMAP_TOLERANCE: float = 0.05
-#: Population dtypes the IMB step accepts.
-DTYPES: tuple[np.dtype, ...] = (np.dtype(np.float64), np.dtype(np.float32))
+#: Population dtypes the IMB step accepts (those of :class:`lbm.solver.LBMSolver`).
+DTYPES: tuple[np.dtype, ...] = SOLVER_DTYPES
 
 #: Strack & Cook coefficient for D3Q15, A = 1 / (10 c^2) (Eq. 9), multiplied by the local
 #: density in the kernel (the convention of :mod:`lbm.forcing`).
@@ -744,44 +746,6 @@ _M_ROWS = 11
 
 
 @njit(inline="always", **_ROPTS)
-def _pull_row_imb(t, tid, q, f_src, qo, k, j, ks, js, solid, cx, periodic_x, row_out):
-    """``t[tid, q, :] = f*_q(x - c_q)`` along one x row; ``f*_qo(x)`` (half-way
-    bounce-back) where the source is a solid node or beyond a non-periodic face.
-
-    The same rule as :func:`lbm.kernels.stream_collide_pull`: ``(ks, js)`` is the source
-    row, ``cx`` the x component of ``c_q``, ``row_out`` True when the source row lies
-    beyond a non-periodic y or z face.
-    """
-    nx = t.shape[2]
-    if row_out:
-        for i in range(nx):
-            t[tid, q, i] = f_src[qo, k, j, i]
-    elif cx == 0:
-        for i in range(nx):
-            a = f_src[q, ks, js, i]
-            b = f_src[qo, k, j, i]
-            t[tid, q, i] = b if solid[ks, js, i] != 0 else a
-    elif cx == 1:
-        for i in range(1, nx):
-            a = f_src[q, ks, js, i - 1]
-            b = f_src[qo, k, j, i]
-            t[tid, q, i] = b if solid[ks, js, i - 1] != 0 else a
-        if periodic_x and solid[ks, js, nx - 1] == 0:
-            t[tid, q, 0] = f_src[q, ks, js, nx - 1]
-        else:
-            t[tid, q, 0] = f_src[qo, k, j, 0]
-    else:
-        for i in range(nx - 1):
-            a = f_src[q, ks, js, i + 1]
-            b = f_src[qo, k, j, i]
-            t[tid, q, i] = b if solid[ks, js, i + 1] != 0 else a
-        if periodic_x and solid[ks, js, 0] == 0:
-            t[tid, q, nx - 1] = f_src[q, ks, js, 0]
-        else:
-            t[tid, q, nx - 1] = f_src[qo, k, j, nx - 1]
-
-
-@njit(inline="always", **_ROPTS)
 def _moments_row_imb(t, m, tid):
     """``m[tid, 0:4, :] = rho, u`` (float64) of the pulled row (Eqs. 2-3)."""
     nx = t.shape[2]
@@ -1118,21 +1082,21 @@ def stream_collide_imb_rows(f_src, f_dst, solid, tau, gx, gy, gz, px, py, pz, no
                               node_us, node_mom, om, w0, wa, wd, gx, gy, gz, a1, a2, a3, a4,
                               a5)
                 continue
-            _pull_row_imb(t, tid, 0, f_src, 0, k, j, k, j, solid, 0, px, False)
-            _pull_row_imb(t, tid, 1, f_src, 2, k, j, k, j, solid, 1, px, False)
-            _pull_row_imb(t, tid, 2, f_src, 1, k, j, k, j, solid, -1, px, False)
-            _pull_row_imb(t, tid, 3, f_src, 4, k, j, k, jm, solid, 0, px, oym)
-            _pull_row_imb(t, tid, 4, f_src, 3, k, j, k, jp, solid, 0, px, oyp)
-            _pull_row_imb(t, tid, 5, f_src, 6, k, j, km, j, solid, 0, px, ozm)
-            _pull_row_imb(t, tid, 6, f_src, 5, k, j, kp, j, solid, 0, px, ozp)
-            _pull_row_imb(t, tid, 7, f_src, 8, k, j, km, jm, solid, 1, px, oym | ozm)
-            _pull_row_imb(t, tid, 8, f_src, 7, k, j, kp, jp, solid, -1, px, oyp | ozp)
-            _pull_row_imb(t, tid, 9, f_src, 10, k, j, kp, jm, solid, 1, px, oym | ozp)
-            _pull_row_imb(t, tid, 10, f_src, 9, k, j, km, jp, solid, -1, px, oyp | ozm)
-            _pull_row_imb(t, tid, 11, f_src, 12, k, j, km, jp, solid, 1, px, oyp | ozm)
-            _pull_row_imb(t, tid, 12, f_src, 11, k, j, kp, jm, solid, -1, px, oym | ozp)
-            _pull_row_imb(t, tid, 13, f_src, 14, k, j, km, jm, solid, -1, px, oym | ozm)
-            _pull_row_imb(t, tid, 14, f_src, 13, k, j, kp, jp, solid, 1, px, oyp | ozp)
+            _pull_row(t, tid, 0, f_src, 0, k, j, k, j, solid, 0, px, False)
+            _pull_row(t, tid, 1, f_src, 2, k, j, k, j, solid, 1, px, False)
+            _pull_row(t, tid, 2, f_src, 1, k, j, k, j, solid, -1, px, False)
+            _pull_row(t, tid, 3, f_src, 4, k, j, k, jm, solid, 0, px, oym)
+            _pull_row(t, tid, 4, f_src, 3, k, j, k, jp, solid, 0, px, oyp)
+            _pull_row(t, tid, 5, f_src, 6, k, j, km, j, solid, 0, px, ozm)
+            _pull_row(t, tid, 6, f_src, 5, k, j, kp, j, solid, 0, px, ozp)
+            _pull_row(t, tid, 7, f_src, 8, k, j, km, jm, solid, 1, px, oym | ozm)
+            _pull_row(t, tid, 8, f_src, 7, k, j, kp, jp, solid, -1, px, oyp | ozp)
+            _pull_row(t, tid, 9, f_src, 10, k, j, kp, jm, solid, 1, px, oym | ozp)
+            _pull_row(t, tid, 10, f_src, 9, k, j, km, jp, solid, -1, px, oyp | ozm)
+            _pull_row(t, tid, 11, f_src, 12, k, j, km, jp, solid, 1, px, oyp | ozm)
+            _pull_row(t, tid, 12, f_src, 11, k, j, kp, jm, solid, -1, px, oym | ozp)
+            _pull_row(t, tid, 13, f_src, 14, k, j, km, jm, solid, -1, px, oym | ozm)
+            _pull_row(t, tid, 14, f_src, 13, k, j, kp, jp, solid, 1, px, oyp | ozp)
             _moments_row_imb(t, m, tid)
             if row_cov[k, j] == 0:
                 _collide_rest(f_dst, t, m, tid, k, j, solid, om, w0, a1, a2, a3, a4, a5,
@@ -1491,12 +1455,7 @@ class IMBCoupling:
         if not np.isfinite(remap_tolerance) or remap_tolerance < 0:
             raise ValueError(f"remap_tolerance must be >= 0; got {remap_tolerance!r}")
         self.kernel_code = _choice("kernel", kernel, KERNELS)
-        try:
-            dt = np.dtype(dtype)
-        except TypeError:
-            raise TypeError(f"dtype must be one of float64, float32; got {dtype!r}") from None
-        if dt not in DTYPES:
-            raise ValueError(f"dtype must be one of float64, float32; got {dt}")
+        dt = check_dtype(dtype)
         mask = _check_mask(solid, shape)
         if kernel == "fused" and (dt != np.float64 or mask.any()):
             raise ValueError("kernel 'fused' takes float64 populations and no wall node in "
