@@ -33,6 +33,17 @@ SCHEMES: tuple[str, ...] = ("two_array",)
 #: Accepted population dtypes.
 DTYPES: tuple[np.dtype, ...] = (np.dtype(np.float64), np.dtype(np.float32))
 
+
+def check_dtype(dtype: object) -> np.dtype:
+    """The population dtype ``dtype`` as a numpy dtype; raises unless it is in :data:`DTYPES`."""
+    try:
+        dt = np.dtype(dtype)
+    except TypeError:
+        raise TypeError(f"dtype must be one of float64, float32; got {dtype!r}") from None
+    if dt not in DTYPES:
+        raise ValueError(f"dtype must be one of float64, float32; got {dt}")
+    return dt
+
 #: A step kernel: reads post-collision populations of t from the first array and writes
 #: those of t + 1 into the second (both (15, nz, ny, nx), distinct).
 StepKernel = Callable[[np.ndarray, np.ndarray], None]
@@ -159,13 +170,7 @@ class LBMSolver:
         self.periodic = _periodic_flags(periodic)
         g = _vector3("body_force", body_force)
         self.forcing = check_forcing(forcing)
-        try:
-            dt = np.dtype(dtype)
-        except TypeError:
-            raise TypeError(f"dtype must be one of float64, float32; got {dtype!r}") from None
-        if dt not in DTYPES:
-            raise ValueError(f"dtype must be one of float64, float32; got {dt}")
-        self.dtype = dt
+        self.dtype = check_dtype(dtype)
         if not isinstance(scheme, str) or scheme not in SCHEMES:
             raise ValueError(f"scheme must be one of {SCHEMES}; got {scheme!r}")
         self.scheme = scheme
