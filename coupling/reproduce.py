@@ -303,19 +303,29 @@ def wall_measures(scene: Any, results_h5: str | os.PathLike[str]) -> dict[str, A
 # --------------------------------------------------------------------------- points
 
 
+def _override_steps(d: dict[str, Any], dx_m: float | None, dt_s: float | None,
+                    dem_substeps: int | None) -> None:
+    """Set a scene dict's lattice spacing, LBM step and DEM substeps (None: keep the scene's).
+
+    A given ``dt_s`` replaces ``lattice.tau``; given substeps replace ``dem.dt_s`` and set
+    the EM interval to one evaluation per LBM step.
+    """
+    if dx_m is not None:
+        d["lattice"]["dx_m"] = dx_m
+    if dt_s is not None:
+        d["lattice"].pop("tau", None)
+        d["lattice"]["dt_s"] = dt_s
+    if dem_substeps is not None:
+        d["dem"].pop("dt_s", None)
+        d["dem"]["substeps"] = dem_substeps
+        d["dem"]["em_interval"] = dem_substeps
+
+
 def _base_scene(name: str, scale: ScaleSpec, phys: Physical) -> dict[str, Any]:
     from coupling.scene import bundled_scene
 
     d = copy.deepcopy(bundled_scene(name).to_dict())
-    if scale.dx_m is not None:
-        d["lattice"]["dx_m"] = scale.dx_m
-    if scale.dt_s is not None:
-        d["lattice"].pop("tau", None)
-        d["lattice"]["dt_s"] = scale.dt_s
-    if scale.dem_substeps is not None:
-        d["dem"].pop("dt_s", None)
-        d["dem"]["substeps"] = scale.dem_substeps
-        d["dem"]["em_interval"] = scale.dem_substeps
+    _override_steps(d, scale.dx_m, scale.dt_s, scale.dem_substeps)
     if scale.dem_youngs_modulus_pa is not None:
         for m in d["materials"].values():
             m["youngs_modulus_pa"] = scale.dem_youngs_modulus_pa
@@ -414,14 +424,8 @@ def fracture_points(scale: ScaleSpec,
             for m in base["materials"].values():
                 m["youngs_modulus_pa"] = min(m["youngs_modulus_pa"],
                                              scale.dem_youngs_modulus_pa)
-        if scale.fracture_dx_m is not None:
-            base["lattice"]["dx_m"] = scale.fracture_dx_m
-        if scale.fracture_dt_s is not None:
-            base["lattice"].pop("tau", None)
-            base["lattice"]["dt_s"] = scale.fracture_dt_s
-        if scale.fracture_dem_substeps is not None:
-            base["dem"]["substeps"] = scale.fracture_dem_substeps
-            base["dem"]["em_interval"] = scale.fracture_dem_substeps
+        _override_steps(base, scale.fracture_dx_m, scale.fracture_dt_s,
+                        scale.fracture_dem_substeps)
         base["packing"]["charge_c"] = FRACTURE_CHARGE_C
         if packed_states is not None:
             base["packing"] = {k: v for k, v in base["packing"].items()
