@@ -359,8 +359,8 @@ def stream_collide_pull(f_src: np.ndarray, f_dst: np.ndarray, solid: np.ndarray,
             jp = j + 1 if j < ny - 1 else 0
             oym = (j == 0) & npy
             oyp = (j == ny - 1) & npy
-            face = oym | oyp | ozm | ozp
-            if periodic_x & (face == False) and _rows_fluid(solid, km, k, kp, jm, j, jp):  # noqa: E712
+            fast = periodic_x & ((oym | oyp | ozm | ozp) == False)
+            if fast and _rows_fluid(solid, km, k, kp, jm, j, jp):
                 _fused_row(f_src, f_dst, k, j, km, kp, jm, jp, omega, omc, w0, wa, wd, bw0,
                            bwa, bwd, alpha_a, alpha_d, shift, gx, gy, gz, one, zero, mone,
                            c15, c3, c45, c9)
