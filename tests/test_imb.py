@@ -87,6 +87,29 @@ def test_node_solid_state_matches_reference(weighting):
         np.testing.assert_allclose(_dense(cp, p, cp.entry_b), bs[p], rtol=RTOL, atol=1e-15)
 
 
+@pytest.mark.parametrize("weighting", imb.WEIGHTINGS)
+def test_velocity_only_update_equals_full_state(weighting):
+    """Moves below the re-map tolerance refresh only u_s (node_solid_velocity); the result
+    must be that of the full node_solid_state on the same footprints, shared nodes (the
+    clipped overlap of _particles) included."""
+    pos, radii, vel, omg = _particles()
+    cp = imb.IMBCoupling(SHAPE, 0.7, weighting=weighting, subcells=4, remap_tolerance=0.1)
+    cp.set_particles(pos, radii, vel, omg)
+    rng = np.random.default_rng(7)
+    new_pos = pos + 0.03 * rng.standard_normal(pos.shape)
+    new_vel = vel + 0.01 * rng.standard_normal(vel.shape)
+    new_omg = omg + 0.01 * rng.standard_normal(omg.shape)
+    assert cp.update_particles(new_pos, new_vel, new_omg) == 0  # no re-map
+    got_node, got_cov = cp.node_us.copy(), cp.cov_us[:, :cp.n_cov].copy()
+    b_before = cp.node_b.copy()
+    cp._update_state()  # the full recomputation on the same footprints
+    np.testing.assert_array_equal(cp.node_b, b_before)
+    # the shared-node mean divides by sum B before or after clipping: round-off only
+    np.testing.assert_allclose(got_node, cp.node_us, rtol=1e-14, atol=1e-17)
+    np.testing.assert_allclose(got_cov, cp.cov_us[:, :cp.n_cov], rtol=1e-14, atol=1e-17)
+    assert np.abs(got_node).max() > 0.0
+
+
 @pytest.mark.parametrize("operator", imb.OPERATORS)
 @pytest.mark.parametrize("periodic", [(True, True, True), (False, True, False)])
 def test_stream_collide_matches_reference(operator, periodic):
