@@ -44,10 +44,10 @@ COULOMB_CONSTANT_N_M2_C2 = 8.9875517923e9
 MU0_T_M_A = 4.0e-7 * math.pi
 #: Particle count from which the cell-list pair kernel is used when a finite cutoff is set.
 #: Measured (``emlbdem validate em --crossover``: triply periodic, solid fraction 0.1,
-#: cutoff 10 radii, 2 loaded cores, median of 7, two runs): direct / cells = 0.93-1.03 at
-#: 250 and 500, 0.95-1.3 at 1000, 1.4-1.7 at 2000, 2.8-3.0 at 4000, 4.5-4.7 at 8000.  The
-#: cell list pays once the box spans >= 4 cutoffs (fewer than all cells are searched).
-CELL_LIST_THRESHOLD = 1000
+#: cutoff 10 radii, 2 cores, medians) with the vectorised direct kernel: direct / cells =
+#: 0.20 at 250, 0.13 at 1000, 0.34 at 2000, 0.61-0.69 at 4000, 0.95-1.04 at 8000, 1.56 at
+#: 12000, 2.3 at 16000.  (With the earlier scalar direct loop the crossover was ~1000.)
+CELL_LIST_THRESHOLD = 8000
 #: Below this particle count the O(N^2) pair sum runs on one thread (thread start-up,
 #: ~10-1000 us on a loaded 2-core machine, exceeds the whole sum).
 SERIAL_BELOW = 64
