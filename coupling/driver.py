@@ -534,7 +534,14 @@ class CoupledSimulation:
     def _remember_good(self) -> None:
         state: dict[str, Any] = {"step": self.step}
         if self.fluid is not None:
-            state["f"] = self.fluid.f.copy()
+            # reuse the previous copy's buffer: a fresh 35 MB array every health check
+            # (fracture scene) cost its allocation and page faults on top of the copy
+            old = (self._last_good or {}).get("f")
+            if old is not None and old.shape == self.fluid.f.shape:
+                np.copyto(old, self.fluid.f)
+                state["f"] = old
+            else:
+                state["f"] = self.fluid.f.copy()
         if self.dem is not None and self.particles.n:
             pos, vel, om = self._dem_state()
             state.update(positions_m=pos, velocities_m_s=vel, omega_rad_s=om)
