@@ -59,6 +59,64 @@ def moments(f: np.ndarray, solid: np.ndarray, gx: float, gy: float, gz: float,
                 u[2, k, j, i] = mz / r - 0.5 * gz
 
 
+@njit(cache=True, parallel=True, error_model="numpy")
+def health_stats(f: np.ndarray, solid: np.ndarray, gx: float, gy: float, gz: float,
+                 out: np.ndarray) -> None:
+    """Per-z-slab health figures of the fluid nodes, in one pass and without fields.
+
+    The same ``rho`` and half-force-corrected ``u`` as :func:`moments` (accumulated in
+    float64), reduced per slab ``k`` so that threads never share an output row.
+
+    Parameters
+    ----------
+    f : array (15, nz, ny, nx), post-collision populations.
+    solid : uint8 array (nz, ny, nx).
+    gx, gy, gz : body-force acceleration (lattice units).
+    out : float64 array (nz, 4), written: per slab the number of fluid nodes whose rho or
+        u is NaN/inf, the number with a finite rho <= 0, the smallest finite rho (``inf``
+        if none) and the largest finite ``|u|^2`` over the nodes with rho > 0 (0 if none).
+    """
+    nz, ny, nx = solid.shape
+    for k in prange(nz):
+        bad = 0.0
+        nonpos = 0.0
+        rmin = np.inf
+        u2max = 0.0
+        for j in range(ny):
+            for i in range(nx):
+                if solid[k, j, i] != 0:
+                    continue
+                r = 0.0
+                mx = 0.0
+                my = 0.0
+                mz = 0.0
+                for q in range(15):
+                    fq = np.float64(f[q, k, j, i])
+                    r += fq
+                    mx += fq * C[q, 0]
+                    my += fq * C[q, 1]
+                    mz += fq * C[q, 2]
+                if not np.isfinite(r):
+                    bad += 1.0
+                    continue
+                rmin = min(rmin, r)
+                if r <= 0.0:
+                    nonpos += 1.0
+                    continue
+                ux = mx / r - 0.5 * gx
+                uy = my / r - 0.5 * gy
+                uz = mz / r - 0.5 * gz
+                u2 = ux * ux + uy * uy + uz * uz
+                if not np.isfinite(u2):
+                    bad += 1.0
+                    continue
+                u2max = max(u2max, u2)
+        out[k, 0] = bad
+        out[k, 1] = nonpos
+        out[k, 2] = rmin
+        out[k, 3] = u2max
+
+
 def moments_reference(f: np.ndarray, solid: np.ndarray,
                       g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """NumPy reference of :func:`moments`; returns ``(rho, u)``."""

@@ -23,7 +23,7 @@ from lbm.kernels import (
     stream_collide_pull_serial,
 )
 from lbm.lattice import Q, W
-from lbm.macroscopic import moments
+from lbm.macroscopic import health_stats, moments
 from lbm.reference import collide_reference
 from lbm.units import CS, DEFAULT_MACH_LIMIT, LatticeUnits, check_mach, check_tau
 
@@ -337,19 +337,20 @@ class LBMSolver:
         The largest lattice Mach number ``|u| / c_s`` over the fluid nodes.
         """
         step = self.time_step if step is None else int(step)
-        rho, u = self._moments()
-        fl = self._fluid
-        r = rho[fl]
-        speed = np.sqrt((u * u).sum(axis=0))[fl]
-        if not (np.isfinite(r).all() and np.isfinite(speed).all()):
-            bad = int((~np.isfinite(r) | ~np.isfinite(speed)).sum())
+        g = self.body_force
+        stats = np.empty((self.shape[0], 4))
+        health_stats(self.f, self.solid, g[0], g[1], g[2], stats)  # one pass, no fields
+        bad = int(stats[:, 0].sum())
+        if bad:
             raise LBMHealthError(f"step {step}: density or velocity is NaN/inf at {bad} "
                                  "fluid nodes; the fluid diverged (lower the Mach number "
                                  "or the body force, or raise tau)", step)
-        if r.size and r.min() <= 0:
-            raise LBMHealthError(f"step {step}: density <= 0 (min {r.min():.4g}) at "
-                                 f"{int((r <= 0).sum())} fluid nodes", step)
-        ma = float(speed.max()) / CS if speed.size else 0.0
+        rmin = float(stats[:, 2].min())
+        if rmin <= 0:
+            raise LBMHealthError(f"step {step}: density <= 0 (min {rmin:.4g}) at "
+                                 f"{int(stats[:, 1].sum())} fluid nodes", step)
+        speed_max = math.sqrt(float(stats[:, 3].max()))
+        ma = speed_max / CS
         if not ma <= self.mach_limit:
             raise LBMHealthError(f"step {step}: lattice Mach number {ma:.4g} exceeds the "
                                  f"limit {self.mach_limit:.4g} (|u| = {ma * CS:.4g}); "

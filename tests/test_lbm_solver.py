@@ -173,6 +173,38 @@ def test_health_check_names_the_step():
         s.check_health(7)
 
 
+def test_health_stats_match_numpy():
+    """The one-pass health reduction gives the figures of the moment fields: NaN count,
+    non-positive density count, smallest density, largest |u|^2 over the fluid nodes."""
+    from lbm.macroscopic import health_stats, moments_reference
+
+    rng = np.random.default_rng(11)
+    shape = (5, 6, 7)
+    f = (W[:, None, None, None] * (1.0 + 0.05 * rng.standard_normal((15,) + shape)))
+    solid = (rng.random(shape) < 0.2).astype(np.uint8)
+    k_nan = np.argwhere(solid == 0)[0]
+    f[:, k_nan[0], k_nan[1], k_nan[2]] = np.nan
+    k_neg = np.argwhere(solid == 0)[5]
+    f[:, k_neg[0], k_neg[1], k_neg[2]] *= -1.0  # rho < 0
+    g = np.array([1e-4, -2e-4, 3e-4])
+    out = np.empty((shape[0], 4))
+    health_stats(f, solid, *g, out)
+    rho, u = moments_reference(f, solid, g)
+    fluid = solid == 0
+    finite = np.isfinite(rho) & fluid
+    assert out[:, 0].sum() == (fluid & ~np.isfinite(rho)).sum() == 1
+    assert out[:, 1].sum() == (finite & (rho <= 0)).sum() == 1
+    # same float64 sums in another order: round-off only
+    np.testing.assert_allclose(out[:, 2].min(), rho[finite].min(), rtol=1e-14)
+    ok = finite & (rho > 0)
+    np.testing.assert_allclose(out[:, 3].max(), (u * u).sum(axis=0)[ok].max(), rtol=1e-12)
+    s = LBMSolver(shape, 0.8, solid=solid)
+    s.f[...] = f
+    s.f[:, k_nan[0], k_nan[1], k_nan[2]] = W  # only the negative density is left
+    with pytest.raises(LBMHealthError, match=r"density <= 0 \(min -.*\) at 1 fluid nodes"):
+        s.check_health()
+
+
 @pytest.mark.parametrize("kwargs, err, match", [
     ({"tau": 0.5}, ValueError, "tau must be > 1/2"),
     ({"tau": 0.4}, ValueError, "tau"),
