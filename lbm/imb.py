@@ -506,6 +506,42 @@ def _entry_velocity(e, p, entry_ijk, positions, velocities, omegas, nx, ny, nz, 
     return ux, uy, uz
 
 
+@njit(cache=True, inline="always")
+def _shared_node_velocity(t0, t1, cov_entry, entry_owner, entry_b, entry_ijk, positions,
+                          velocities, omegas, nx, ny, nz, px, py, pz):
+    """``(sum_d B_d, sum_d B_d u_d / sum_d B_d)`` over the entries ``cov_entry[t0:t1]``
+    of one shared node, with the B_d already in ``entry_b``."""
+    bs = 0.0
+    sx = 0.0
+    sy = 0.0
+    sz = 0.0
+    for t in range(t0, t1):
+        e = cov_entry[t]
+        b = entry_b[e]
+        ux, uy, uz = _entry_velocity(e, entry_owner[e], entry_ijk, positions, velocities,
+                                     omegas, nx, ny, nz, px, py, pz)
+        bs += b
+        sx += b * ux
+        sy += b * uy
+        sz += b * uz
+    if bs > 0.0:
+        sx /= bs
+        sy /= bs
+        sz /= bs
+    return bs, sx, sy, sz
+
+
+@njit(cache=True, inline="always")
+def _store_us(c, node, ux, uy, uz, cov_us, node_us):
+    """Write the solid velocity of covered node ``c`` (grid index ``node``)."""
+    cov_us[0, c] = ux
+    cov_us[1, c] = uy
+    cov_us[2, c] = uz
+    node_us[0, node] = ux
+    node_us[1, node] = uy
+    node_us[2, node] = uz
+
+
 @njit(cache=True, parallel=True)
 def node_solid_state(order, offsets, counts, entry_node, entry_cov, entry_ijk, cov_start,
                      cov_entry, entry_owner, entry_eps, positions, velocities, omegas,
@@ -569,54 +605,31 @@ def node_solid_state(order, offsets, counts, entry_node, entry_cov, entry_ijk, c
             node = entry_node[e]
             entry_b[e] = b
             cov_bsum[c] = b
-            cov_us[0, c] = ux
-            cov_us[1, c] = uy
-            cov_us[2, c] = uz
             node_b[node] = b
-            node_us[0, node] = ux
-            node_us[1, node] = uy
-            node_us[2, node] = uz
+            _store_us(c, node, ux, uy, uz, cov_us, node_us)
     for c in prange(n_cov):
         t0 = cov_start[c]
         t1 = cov_start[c + 1]
         if t1 - t0 == 1:
             continue
-        bs = 0.0
-        sx = 0.0
-        sy = 0.0
-        sz = 0.0
         for t in range(t0, t1):
             e = cov_entry[t]
-            p = entry_owner[e]
             eps = entry_eps[e]
             if weighting == 0:
-                b = eps
+                entry_b[e] = eps
             else:
-                b = eps * tm / ((1.0 - eps) + tm)
-            entry_b[e] = b
-            ux, uy, uz = _entry_velocity(e, p, entry_ijk, positions, velocities, omegas,
-                                         nx, ny, nz, px, py, pz)
-            bs += b
-            sx += b * ux
-            sy += b * uy
-            sz += b * uz
-        if bs > 0.0:
-            sx /= bs
-            sy /= bs
-            sz /= bs
+                entry_b[e] = eps * tm / ((1.0 - eps) + tm)
+        bs, sx, sy, sz = _shared_node_velocity(t0, t1, cov_entry, entry_owner, entry_b,
+                                               entry_ijk, positions, velocities, omegas,
+                                               nx, ny, nz, px, py, pz)
         if bs > 1.0:
             for t in range(t0, t1):
                 entry_b[cov_entry[t]] /= bs
             bs = 1.0
         node = entry_node[cov_entry[t0]]
         cov_bsum[c] = bs
-        cov_us[0, c] = sx
-        cov_us[1, c] = sy
-        cov_us[2, c] = sz
         node_b[node] = bs
-        node_us[0, node] = sx
-        node_us[1, node] = sy
-        node_us[2, node] = sz
+        _store_us(c, node, sx, sy, sz, cov_us, node_us)
 
 
 # ---------------------------------------------------------------------------------------
@@ -665,43 +678,16 @@ def node_solid_velocity(order, offsets, counts, entry_node, entry_cov, entry_ijk
             ux = vx + wy * rz - wz * ry
             uy = vy + wz * rx - wx * rz
             uz = vz + wx * ry - wy * rx
-            c = entry_cov[e]
-            node = entry_node[e]
-            cov_us[0, c] = ux
-            cov_us[1, c] = uy
-            cov_us[2, c] = uz
-            node_us[0, node] = ux
-            node_us[1, node] = uy
-            node_us[2, node] = uz
+            _store_us(entry_cov[e], entry_node[e], ux, uy, uz, cov_us, node_us)
     for c in prange(n_cov):
         t0 = cov_start[c]
         t1 = cov_start[c + 1]
         if t1 - t0 == 1:
             continue
-        bs = 0.0
-        sx = 0.0
-        sy = 0.0
-        sz = 0.0
-        for t in range(t0, t1):
-            e = cov_entry[t]
-            b = entry_b[e]
-            ux, uy, uz = _entry_velocity(e, entry_owner[e], entry_ijk, positions, velocities,
-                                         omegas, nx, ny, nz, px, py, pz)
-            bs += b
-            sx += b * ux
-            sy += b * uy
-            sz += b * uz
-        if bs > 0.0:
-            sx /= bs
-            sy /= bs
-            sz /= bs
-        node = entry_node[cov_entry[t0]]
-        cov_us[0, c] = sx
-        cov_us[1, c] = sy
-        cov_us[2, c] = sz
-        node_us[0, node] = sx
-        node_us[1, node] = sy
-        node_us[2, node] = sz
+        _, sx, sy, sz = _shared_node_velocity(t0, t1, cov_entry, entry_owner, entry_b,
+                                              entry_ijk, positions, velocities, omegas,
+                                              nx, ny, nz, px, py, pz)
+        _store_us(c, entry_node[cov_entry[t0]], sx, sy, sz, cov_us, node_us)
 
 
 @njit(cache=True, parallel=True)

@@ -20,6 +20,22 @@ from numba import njit, prange
 from lbm.lattice import CS2, C
 
 
+@njit(cache=True, inline="always")
+def _node_sums(f, k, j, i):
+    """``(sum_q f_q, sum_q f_q c_q)`` at node ``(k, j, i)``, accumulated in float64."""
+    r = 0.0
+    mx = 0.0
+    my = 0.0
+    mz = 0.0
+    for q in range(15):
+        fq = np.float64(f[q, k, j, i])
+        r += fq
+        mx += fq * C[q, 0]
+        my += fq * C[q, 1]
+        mz += fq * C[q, 2]
+    return r, mx, my, mz
+
+
 @njit(cache=True, parallel=True)
 def moments(f: np.ndarray, solid: np.ndarray, gx: float, gy: float, gz: float,
             rho: np.ndarray, u: np.ndarray) -> None:
@@ -43,16 +59,7 @@ def moments(f: np.ndarray, solid: np.ndarray, gx: float, gy: float, gz: float,
                     u[1, k, j, i] = 0.0
                     u[2, k, j, i] = 0.0
                     continue
-                r = 0.0
-                mx = 0.0
-                my = 0.0
-                mz = 0.0
-                for q in range(15):
-                    fq = f[q, k, j, i]
-                    r += fq
-                    mx += fq * C[q, 0]
-                    my += fq * C[q, 1]
-                    mz += fq * C[q, 2]
+                r, mx, my, mz = _node_sums(f, k, j, i)
                 rho[k, j, i] = r
                 u[0, k, j, i] = mx / r - 0.5 * gx
                 u[1, k, j, i] = my / r - 0.5 * gy
@@ -86,16 +93,7 @@ def health_stats(f: np.ndarray, solid: np.ndarray, gx: float, gy: float, gz: flo
             for i in range(nx):
                 if solid[k, j, i] != 0:
                     continue
-                r = 0.0
-                mx = 0.0
-                my = 0.0
-                mz = 0.0
-                for q in range(15):
-                    fq = np.float64(f[q, k, j, i])
-                    r += fq
-                    mx += fq * C[q, 0]
-                    my += fq * C[q, 1]
-                    mz += fq * C[q, 2]
+                r, mx, my, mz = _node_sums(f, k, j, i)
                 if not np.isfinite(r):
                     bad += 1.0
                     continue
