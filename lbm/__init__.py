@@ -15,3 +15,8 @@ Array layout (stated once, used everywhere)
 Inside ``lbm`` all quantities are in lattice units (dx = dt = 1) unless a name
 carries an SI unit suffix; :mod:`lbm.units` is the one place that converts.
 """
+
+from lbm import simd as _simd
+
+# before any kernel module defines an @njit function (see lbm.simd)
+_simd.configure()
