@@ -298,7 +298,10 @@ def _machine() -> dict[str, Any]:
     try:
         import numba
 
+        from lbm.simd import vector_width
+
         info["numba_threads"] = numba.get_num_threads()
+        info["vector_width_bits"] = vector_width()
     except ImportError:  # pragma: no cover
         pass
     try:

@@ -19,7 +19,9 @@ for the case where particles cover a given fraction of the volume, the same run 
 * ``solid_fraction_s`` (``solid_fraction_exact_s``): the part of that per-step mean spent
   in footprint re-maps and the covered-node rebuild; ``solid_state_s``: in the per-node
   B / u_s update;
-* ``ratio_step = imb_step_s / plain_s``, ``ratio_with_update = with_update_s / plain_s``,
+* ``ratio_step``: the median over repeats of the IMB step time over the plain step time,
+  each repeat timing three plain steps and then three IMB steps (interleaved, so that both
+  see the same machine state); ``ratio_with_update = with_update_s / plain_s``,
   ``ratio_with_update_exact = with_update_exact_s / plain_s``.
 
 Each number is the median of ``--repeats`` timings (the machine is shared: medians).
@@ -32,10 +34,13 @@ import json
 import math
 import time
 
+import numba
 import numpy as np
 
 from lbm.equilibrium import equilibrium
 from lbm.imb import SUGGESTED_REMAP_TOLERANCE, IMBCoupling
+from lbm.simd import vector_width
+from lbm.solver import aligned_empty
 
 DEFAULT_COUNTS: tuple[int, ...] = (1, 100, 1000, 5000)
 
@@ -66,6 +71,25 @@ def _median_time(fn, repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return float(np.median(times))
+
+
+def _interleaved(base, other, repeats: int, calls: int = 3) -> tuple[float, float, float]:
+    """Median seconds per call of ``base`` and ``other`` and the median of their per-repeat
+    ratio, each repeat timing ``calls`` calls of one then of the other, so that both see
+    the same machine state (this VM's speed drifts by tens of percent between seconds)."""
+    tb, to, ratio = [], [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            base()
+        t1 = time.perf_counter()
+        for _ in range(calls):
+            other()
+        t2 = time.perf_counter()
+        tb.append((t1 - t0) / calls)
+        to.append((t2 - t1) / calls)
+        ratio.append((t2 - t1) / (t1 - t0))
+    return float(np.median(tb)), float(np.median(to)), float(np.median(ratio))
 
 
 def _plain_step(shape, tau):
@@ -107,8 +131,8 @@ def bench_case(n_particles: int, size: int, radius: float, tau: float, repeats: 
     cp = cps["rows"]
     for c in cps.values():
         c.step(f, f2, accel)
-    plain_s = _median_time(lambda: plain(f, f2), repeats)
-    imb_s = _median_time(lambda: cp.step(f, f2, accel), repeats)
+    plain_s, imb_s, ratio_step = _interleaved(lambda: plain(f, f2),
+                                              lambda: cp.step(f, f2, accel), repeats)
     fused_s = _median_time(lambda: cps["fused"].step(f, f2, accel), repeats)
     state = {"pos": pos.copy(), "remapped": 0}
 
@@ -144,7 +168,7 @@ def bench_case(n_particles: int, size: int, radius: float, tau: float, repeats: 
         "with_update_s": with_update_s, "solid_fraction_s": sf_s, "solid_state_s": ss_s,
         "with_update_exact_s": exact_s, "solid_fraction_exact_s": exact_sf,
         "set_particles_s": setup_s,
-        "ratio_step": imb_s / plain_s, "ratio_step_fused": fused_s / plain_s,
+        "ratio_step": ratio_step, "ratio_step_fused": fused_s / plain_s,
         "ratio_with_update": with_update_s / plain_s,
         "ratio_with_update_exact": exact_s / plain_s,
     }
@@ -192,8 +216,11 @@ def main(args: argparse.Namespace) -> int:
                    else {"remap_tolerance": args.remap_tolerance}))
     size = args.size
     shape = (size, size, size)
-    f = equilibrium(np.ones(shape), np.zeros((3,) + shape))
-    f2 = f.copy()
+    # 64-byte aligned, as LBMSolver allocates them (numpy's own buffers are not)
+    f = aligned_empty((15,) + shape, np.float64)
+    f[...] = equilibrium(np.ones(shape), np.zeros((3,) + shape))
+    f2 = aligned_empty((15,) + shape, np.float64)
+    f2[...] = f
     plain, baseline = _plain_step(shape, args.tau)
     plain(f, f2)  # compile
     counts = list(args.counts)
@@ -215,6 +242,8 @@ def main(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps({"size": size, "tau": args.tau, "weighting": args.weighting,
                           "operator": args.operator, "baseline": baseline,
-                          "repeats": args.repeats, "statistic": "median", "rows": rows},
+                          "repeats": args.repeats, "statistic": "median",
+                          "numba_threads": numba.get_num_threads(),
+                          "vector_width_bits": vector_width(), "rows": rows},
                          indent=1))
     return 0

@@ -4,10 +4,12 @@ For each size (a periodic cube) and dtype it times, in the same process and on t
 buffers, (1) :func:`lbm.kernels.copy15`, which only streams 15 arrays in and 15 out per
 cell (the bandwidth ceiling of a two-array step), and (2) the solver step.  MLUPS is the
 median over ``--repeats`` repeats (after a warm-up) of million lattice-node updates per
-second.  One JSON record per (size, dtype, scheme)::
+second; the repeats of the bound and of the step alternate, and ``fraction_of_bound`` is
+the median of the per-repeat ratios (step MLUPS / bound MLUPS of the same repeat).  One
+JSON record per (size, dtype, scheme)::
 
     size, dtype, scheme, threads, steps_per_repeat, repeats, mlups, mlups_repeats,
-    bound_mlups, fraction_of_bound, bytes_per_cell, compile_s
+    bound_mlups, fraction_of_bound, bytes_per_cell, compile_s, vector_width_bits
 
 ``bytes_per_cell`` is the resident population + mask memory per node; ``compile_s`` is
 the first call's time beyond one warm step (numba compilation or loading from the disk
@@ -25,6 +27,7 @@ import numba
 import numpy as np
 
 from lbm.kernels import copy15
+from lbm.simd import vector_width
 from lbm.solver import SCHEMES, LBMSolver
 
 _DTYPES = {"float64": np.float64, "float32": np.float32}
@@ -48,18 +51,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the records as JSON")
 
 
-def _time_repeats(fn, cells: int, repeats: int, seconds: float) -> tuple[int, list[float]]:
-    """Steps per repeat and the MLUPS of each repeat of ``fn(steps)``."""
-    t0 = time.perf_counter()
-    fn(1)
-    one = max(time.perf_counter() - t0, 1e-6)
-    steps = max(1, round(seconds / one))
-    fn(steps)  # warm-up at the timed length
-    out = []
-    for _ in range(repeats):
+def _time_interleaved(fns, cells: int, repeats: int,
+                      seconds: float) -> tuple[list[int], list[list[float]]]:
+    """Steps per repeat and the MLUPS of each repeat of each ``fn(steps)`` of ``fns``.
+
+    The repeats alternate between the functions (repeat 1 of each, then repeat 2 of
+    each, ...), so that a bound and a kernel of the same repeat see the same machine
+    state: this shared VM's bandwidth drifts by tens of percent within a minute.
+    """
+    steps = []
+    for fn in fns:
         t0 = time.perf_counter()
-        fn(steps)
-        out.append(cells * steps / (time.perf_counter() - t0) / 1e6)
+        fn(1)
+        one = max(time.perf_counter() - t0, 1e-6)
+        steps.append(max(1, round(seconds / one)))
+        fn(steps[-1])  # warm-up at the timed length
+    out: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeats):
+        for fn, n, res in zip(fns, steps, out):
+            t0 = time.perf_counter()
+            fn(n)
+            res.append(cells * n / (time.perf_counter() - t0) / 1e6)
     return steps, out
 
 
@@ -86,17 +98,19 @@ def run_benchmark(sizes: list[int], dtypes: list[str], schemes: list[str], repea
                         s.f, s.f_next = s.f_next, s.f
 
                 copy15(solver.f, solver.f_next)  # compile / load
-                _, bound = _time_repeats(run_copy, cells, repeats, seconds)
-                steps, mlups = _time_repeats(solver.step, cells, repeats, seconds)
+                (_, steps), (bound, mlups) = _time_interleaved(
+                    (run_copy, solver.step), cells, repeats, seconds)
                 solver.check_health()
                 m, b = statistics.median(mlups), statistics.median(bound)
+                fraction = statistics.median(k / c for k, c in zip(mlups, bound))
                 records.append({
                     "size": n, "dtype": dtype_name, "scheme": scheme,
                     "threads": numba.get_num_threads(), "steps_per_repeat": steps,
                     "repeats": repeats, "mlups": m, "mlups_repeats": mlups,
                     "bound_mlups": b, "bound_mlups_repeats": bound,
-                    "fraction_of_bound": m / b, "bytes_per_cell": solver.bytes_per_cell,
-                    "compile_s": compile_s,
+                    "fraction_of_bound": fraction,
+                    "bytes_per_cell": solver.bytes_per_cell, "compile_s": compile_s,
+                    "vector_width_bits": vector_width(),
                 })
                 del solver
     return records
