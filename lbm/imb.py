@@ -1327,7 +1327,8 @@ def particle_force_torque(order, offsets, counts, entry_ijk, entry_cov, entry_b,
     Compiled with ``reassoc`` so that LLVM vectorises the six sums over a particle's
     entries (partial sums per vector lane, added at the end): the sums then differ from
     the sequential order by round-off only.  Measured at 128^3 with 35 % coverage (1.3 M
-    entries, 512-bit vectors): 6.3 -> 3.7 ms.
+    entries, 512-bit vectors, each call right after a stream-collide step, same-process
+    A/B, two runs): 22.6 -> 13.4 and 20.5 -> 12.1 ms.
 
     Parameters
     ----------
