@@ -1,5 +1,6 @@
 """Vector-width selection of the numba kernels (lbm.simd)."""
 
+import os
 import subprocess
 import sys
 
@@ -40,10 +41,10 @@ def test_requested_width_validates_the_environment_variable():
 
 def _width_in_child(env_value: str | None) -> int:
     code = "import lbm.simd as s, lbm; print(s.vector_width())"
-    env = None
+    env = dict(os.environ)
+    env.pop("EMLBDEM_SIMD_WIDTH", None)
     if env_value is not None:
-        import os
-        env = dict(os.environ, EMLBDEM_SIMD_WIDTH=env_value)
+        env["EMLBDEM_SIMD_WIDTH"] = env_value
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          env=env, check=True)
     return int(out.stdout.strip().splitlines()[-1])
