@@ -1,8 +1,10 @@
 """``emlbdem bench lbm``: MLUPS of the fused LBM step against the memory-bandwidth bound.
 
-For each size (a periodic cube) and dtype it times, in the same process and on the same
-buffers, (1) :func:`lbm.kernels.copy15`, which only streams 15 arrays in and 15 out per
-cell (the bandwidth ceiling of a two-array step), and (2) the solver step.  MLUPS is the
+For each size (a periodic cube), dtype and scheme it times, in the same process, (1)
+:func:`lbm.kernels.copy15`, which only streams 15 arrays in and 15 out per cell between
+two buffers (the bandwidth ceiling of a two-array step), and (2) the solver step.  The
+``"aa"`` scheme (:mod:`lbm.aa`) updates one buffer in place and skips the write-allocate
+reads of a second one, so its ``fraction_of_bound`` may exceed 1.  MLUPS is the
 median over ``--repeats`` repeats (after a warm-up) of million lattice-node updates per
 second; the repeats of the bound and of the step alternate, and ``fraction_of_bound`` is
 the median of the per-repeat ratios (step MLUPS / bound MLUPS of the same repeat).  One
@@ -28,7 +30,7 @@ import numpy as np
 
 from lbm.kernels import copy15
 from lbm.simd import vector_width
-from lbm.solver import SCHEMES, LBMSolver
+from lbm.solver import SCHEMES, LBMSolver, aligned_empty
 
 _DTYPES = {"float64": np.float64, "float32": np.float32}
 
@@ -92,12 +94,18 @@ def run_benchmark(sizes: list[int], dtypes: list[str], schemes: list[str], repea
                 solver.step(1)
                 compile_s = max(first - (time.perf_counter() - t0), 0.0)
 
-                def run_copy(steps: int, s: LBMSolver = solver) -> None:
-                    for _ in range(steps):
-                        copy15(s.f, s.f_next)
-                        s.f, s.f_next = s.f_next, s.f
+                # the bound streams between two buffers of its own (64-byte aligned like
+                # the solver's), whichever scheme the solver uses
+                bufs = [aligned_empty((15, n, n, n), solver.dtype) for _ in range(2)]
+                for b in bufs:
+                    b.fill(1.0 / 15.0)
 
-                copy15(solver.f, solver.f_next)  # compile / load
+                def run_copy(steps: int, b: list = bufs) -> None:
+                    for _ in range(steps):
+                        copy15(b[0], b[1])
+                        b.reverse()
+
+                copy15(bufs[0], bufs[1])  # compile / load
                 (_, steps), (bound, mlups) = _time_interleaved(
                     (run_copy, solver.step), cells, repeats, seconds)
                 solver.check_health()
@@ -112,7 +120,7 @@ def run_benchmark(sizes: list[int], dtypes: list[str], schemes: list[str], repea
                     "bytes_per_cell": solver.bytes_per_cell, "compile_s": compile_s,
                     "vector_width_bits": vector_width(),
                 })
-                del solver
+                del solver, bufs, run_copy
     return records
 
 

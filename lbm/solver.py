@@ -12,6 +12,17 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from lbm.aa import (
+    STREAMED,
+    SWAPPED,
+    aa_canonical,
+    aa_load_swapped,
+    aa_step_local,
+    aa_step_local_serial,
+    aa_step_stream,
+    aa_step_stream_serial,
+    row_buffer_shape,
+)
 from lbm.boundaries import check_solid_mask
 from lbm.equilibrium import equilibrium
 from lbm.forcing import check_forcing
@@ -28,7 +39,10 @@ from lbm.reference import collide_reference
 from lbm.units import CS, DEFAULT_MACH_LIMIT, LatticeUnits, check_mach, check_tau
 
 #: Accepted values of ``scheme``.
-SCHEMES: tuple[str, ...] = ("two_array",)
+SCHEMES: tuple[str, ...] = ("two_array", "aa")
+
+#: z slabs converted at a time when an ``"aa"`` solver computes fields (bounded memory).
+_AA_BLOCK_SLABS = 8
 
 #: Accepted population dtypes.
 DTYPES: tuple[np.dtype, ...] = (np.dtype(np.float64), np.dtype(np.float32))
@@ -113,7 +127,13 @@ class LBMSolver:
         is ``rho G`` (Eq. 9).
     forcing : ``"strack_cook"`` (Eq. 9, default) or ``"guo"`` (:mod:`lbm.forcing`).
     dtype : ``np.float64`` (default) or ``np.float32``, the population precision.
-    scheme : ``"two_array"``: two population buffers, fused pull kernel.
+    scheme : ``"two_array"`` (default): two population buffers, fused pull kernel
+        (:mod:`lbm.kernels`); the reference, and the one the IMB coupling drives.
+        ``"aa"``: one buffer updated in place by the AA pattern (:mod:`lbm.aa`): half
+        the population memory and no write-allocate traffic; results equal the
+        two-array scheme's to round-off.  Its buffer is not in the post-collision form
+        at every step, so it has no :attr:`f`; read the state with :meth:`populations`,
+        :meth:`get_state` and the field methods, and it takes no replacement kernel.
     mach_limit : largest lattice Mach number ``|u| / c_s`` accepted by :meth:`initialize`
         and :meth:`check_health` (default 0.3).
 
@@ -121,7 +141,9 @@ class LBMSolver:
     ----------------------------------------
     f : array (15, nz, ny, nx), the current state: **post-collision** populations of
         time step :attr:`time_step` (64-byte aligned, C-contiguous, :attr:`dtype`).
-    f_next : array like ``f``, the scratch buffer the next step writes into.
+        Scheme ``"two_array"`` only (``"aa"`` raises; use :meth:`populations`).
+    f_next : array like ``f``, the scratch buffer the next step writes into
+        (``"two_array"`` only).
     solid : uint8 array (nz, ny, nx), the wall mask (read by the kernels, do not resize).
     periodic : (px, py, pz) bools.
     tau, omega : relaxation time and ``1 / tau``.
@@ -181,9 +203,18 @@ class LBMSolver:
         self.body_force = g
         self.consts = kernel_constants(self.tau, tuple(g), self.forcing, self.dtype)
         # -- allocate ------------------------------------------------------------------
-        self.f = aligned_empty((Q,) + self.shape, self.dtype)
-        self.f_next = aligned_empty((Q,) + self.shape, self.dtype)
-        self.scratch = make_scratch(self.shape[2], self.dtype)
+        if scheme == "aa":
+            self._f = self._f_next = None
+            self._buf = aligned_empty((Q,) + self.shape, self.dtype)
+            self._aa_row = aligned_empty(row_buffer_shape(self.shape[2]), self.dtype)
+            self._aa_row.fill(0)
+            self._phase = SWAPPED
+            self.scratch = None
+        else:
+            self._f = aligned_empty((Q,) + self.shape, self.dtype)
+            self._f_next = aligned_empty((Q,) + self.shape, self.dtype)
+            self._buf = None
+            self.scratch = make_scratch(self.shape[2], self.dtype)
         self.time_step = 0
         self.initialize()
 
@@ -209,10 +240,69 @@ class LBMSolver:
                    body_force=tuple(units.to_lattice(g, "acceleration")), **kwargs)
 
     # -- state ---------------------------------------------------------------------------
+    def _two_array_only(self, what: str) -> None:
+        raise AttributeError(
+            f"LBMSolver.{what} exists only with scheme='two_array'; this solver uses "
+            "scheme='aa', whose single in-place buffer is not in post-collision form at "
+            "every step: read the state with populations() or get_state()")
+
+    @property
+    def f(self) -> np.ndarray:
+        """Post-collision populations of the current step (scheme ``"two_array"``)."""
+        if self._f is None:
+            self._two_array_only("f")
+        return self._f
+
+    @f.setter
+    def f(self, value: np.ndarray) -> None:
+        if self._f is None:
+            self._two_array_only("f")
+        self._f = value
+
+    @property
+    def f_next(self) -> np.ndarray:
+        """The buffer the next step writes into (scheme ``"two_array"``)."""
+        if self._f_next is None:
+            self._two_array_only("f_next")
+        return self._f_next
+
+    @f_next.setter
+    def f_next(self, value: np.ndarray) -> None:
+        if self._f_next is None:
+            self._two_array_only("f_next")
+        self._f_next = value
+
     def swap(self) -> None:
         """Exchange :attr:`f` and :attr:`f_next` and count one step (see the step protocol)."""
-        self.f, self.f_next = self.f_next, self.f
+        if self._f is None:
+            self._two_array_only("swap()")
+        self._f, self._f_next = self._f_next, self._f
         self.time_step += 1
+
+    def _blocks(self):
+        """``(k0, f_block)`` over the z slabs: post-collision populations, any scheme.
+
+        Two-array: one view of the whole of :attr:`f`.  AA: copies of
+        ``_AA_BLOCK_SLABS`` slabs at a time, converted from the in-place buffer.
+        """
+        if self._buf is None:
+            yield 0, self._f
+            return
+        nz, ny, nx = self.shape
+        out = np.empty((Q, min(_AA_BLOCK_SLABS, nz), ny, nx), dtype=self.dtype)
+        for k0 in range(0, nz, _AA_BLOCK_SLABS):
+            block = out[:, :min(_AA_BLOCK_SLABS, nz - k0)]
+            aa_canonical(self._buf, self._phase, self.solid, *self.periodic, k0, block)
+            yield k0, block
+
+    def populations(self) -> np.ndarray:
+        """A copy of the post-collision populations ``f*`` (15, nz, ny, nx), any scheme."""
+        if self._buf is None:
+            return self._f.copy()
+        f = np.empty((Q,) + self.shape, dtype=self.dtype)
+        for k0, block in self._blocks():
+            f[:, k0:k0 + block.shape[1]] = block
+        return f
 
     def set_body_force(self, body_force: Sequence[float]) -> None:
         """Change G (lattice units, x, y, z); takes effect at the next step."""
@@ -258,22 +348,33 @@ class LBMSolver:
             fluid = self._fluid[k:k + 1]
             f_pre = equilibrium(np.where(fluid, rho_a[k:k + 1], 1.0), u_a[:, k:k + 1] - half_g)
             f_post = collide_reference(f_pre, self.tau, self.body_force, self.forcing)
-            self.f[:, k] = np.where(fluid[None], f_post, rest[..., None])[:, 0]
-        self.f_next[...] = self.f
+            slab = np.where(fluid[None], f_post, rest[..., None])
+            if self._buf is None:
+                self._f[:, k] = slab[:, 0]
+            else:
+                aa_load_swapped(slab, self._buf, k)
+        if self._buf is None:
+            self._f_next[...] = self._f
+        else:
+            self._phase = SWAPPED
         self.time_step = 0
 
     def get_state(self) -> tuple[int, np.ndarray]:
-        """A copy ``(time_step, f)`` of the current state, to keep the last good one."""
-        return self.time_step, self.f.copy()
+        """A copy ``(time_step, f)`` of the current state (post-collision populations)."""
+        return self.time_step, self.populations()
 
     def set_state(self, state: tuple[int, np.ndarray]) -> None:
         """Restore a state returned by :meth:`get_state`."""
         step, f = state
         f = np.asarray(f)
-        if f.shape != self.f.shape:
-            raise ValueError(f"state populations must have shape {self.f.shape}; "
+        if f.shape != (Q,) + self.shape:
+            raise ValueError(f"state populations must have shape {(Q,) + self.shape}; "
                              f"got {f.shape}")
-        self.f[...] = f
+        if self._buf is None:
+            self._f[...] = f
+        else:
+            aa_load_swapped(f, self._buf)
+            self._phase = SWAPPED
         self.time_step = int(step)
 
     # -- stepping --------------------------------------------------------------------------
@@ -289,23 +390,53 @@ class LBMSolver:
             raise ValueError(f"n must be an int >= 0; got {n!r}")
         if kernel is not None and not callable(kernel):
             raise TypeError(f"kernel must be callable(f_src, f_dst) or None; got {kernel!r}")
+        if kernel is not None and self._buf is not None:
+            raise ValueError("a replacement kernel needs scheme='two_array' (it reads f and "
+                             "writes f_next); this solver uses scheme='aa'")
         px, py, pz = self.periodic
+        if self._buf is not None:
+            self._step_aa(int(n))
+            return
         default = (stream_collide_pull_serial if math.prod(self.shape) < SERIAL_BELOW_NODES
                    else stream_collide_pull)
         for _ in range(int(n)):
             if kernel is None:
-                default(self.f, self.f_next, self.solid, self.consts, px, py, pz,
+                default(self._f, self._f_next, self.solid, self.consts, px, py, pz,
                                     self.scratch)
             else:
-                kernel(self.f, self.f_next)
+                kernel(self._f, self._f_next)
             self.swap()
+
+    def _step_aa(self, n: int) -> None:
+        """``n`` AA steps, alternating the streaming and the local kernel."""
+        serial = math.prod(self.shape) < SERIAL_BELOW_NODES
+        stream = aa_step_stream_serial if serial else aa_step_stream
+        local = aa_step_local_serial if serial else aa_step_local
+        buf, solid, consts = self._buf, self.solid, self.consts
+        px, py, pz = self.periodic
+        for _ in range(n):
+            if self._phase == SWAPPED:
+                stream(buf, solid, consts, px, py, pz, self._aa_row)
+                self._phase = STREAMED
+            else:
+                local(buf, solid, consts)
+                self._phase = SWAPPED
+            self.time_step += 1
 
     # -- macroscopic fields ------------------------------------------------------------------
     def _moments(self) -> tuple[np.ndarray, np.ndarray]:
         rho = np.empty(self.shape, dtype=self.dtype)
         u = np.empty((3,) + self.shape, dtype=self.dtype)
         g = self.body_force
-        moments(self.f, self.solid, g[0], g[1], g[2], rho, u)
+        for k0, f in self._blocks():
+            k1 = k0 + f.shape[1]
+            if k0 == 0 and k1 == self.shape[0]:
+                moments(f, self.solid, g[0], g[1], g[2], rho, u)
+            else:
+                r, v = np.empty(f.shape[1:], dtype=self.dtype), np.empty((3,) + f.shape[1:],
+                                                                        dtype=self.dtype)
+                moments(f, self.solid[k0:k1], g[0], g[1], g[2], r, v)
+                rho[k0:k1], u[:, k0:k1] = r, v
         return rho, u
 
     def density(self) -> np.ndarray:
@@ -339,7 +470,9 @@ class LBMSolver:
         step = self.time_step if step is None else int(step)
         g = self.body_force
         stats = np.empty((self.shape[0], 4))
-        health_stats(self.f, self.solid, g[0], g[1], g[2], stats)  # one pass, no fields
+        for k0, f in self._blocks():  # one pass, no fields
+            k1 = k0 + f.shape[1]
+            health_stats(f, self.solid[k0:k1], g[0], g[1], g[2], stats[k0:k1])
         bad = int(stats[:, 0].sum())
         if bad:
             raise LBMHealthError(f"step {step}: density or velocity is NaN/inf at {bad} "
@@ -360,4 +493,5 @@ class LBMSolver:
     @property
     def bytes_per_cell(self) -> float:
         """Resident bytes per node of the populations and the mask."""
-        return (self.f.nbytes + self.f_next.nbytes + self.solid.nbytes) / math.prod(self.shape)
+        buffers = ((self._buf,) if self._buf is not None else (self._f, self._f_next))
+        return (sum(b.nbytes for b in buffers) + self.solid.nbytes) / math.prod(self.shape)

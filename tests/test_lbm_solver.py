@@ -276,9 +276,11 @@ def test_bench_cli_json(capsys):
     assert main(["bench", "lbm", "--sizes", "8", "--dtypes", "float64", "--repeats", "2",
                  "--seconds", "0.01", "--json"]) == 0
     records = json.loads(capsys.readouterr().out)
-    assert len(records) == 1
-    r = records[0]
-    for key in ("size", "dtype", "scheme", "threads", "mlups", "bound_mlups",
-                "fraction_of_bound", "bytes_per_cell", "compile_s"):
-        assert key in r
-    assert r["mlups"] > 0 and r["bound_mlups"] > 0 and r["bytes_per_cell"] <= 242
+    assert [r["scheme"] for r in records] == ["two_array", "aa"]  # both schemes by default
+    for r in records:
+        for key in ("size", "dtype", "scheme", "threads", "mlups", "bound_mlups",
+                    "fraction_of_bound", "bytes_per_cell", "compile_s"):
+            assert key in r
+        assert r["mlups"] > 0 and r["bound_mlups"] > 0
+    # float64 populations + the uint8 mask: two buffers, or one for the AA pattern
+    assert [r["bytes_per_cell"] for r in records] == [241.0, 121.0]

@@ -1,0 +1,399 @@
+"""In-place D3Q15 step with one population buffer: the AA pattern (Bailey et al. 2009).
+
+The same physics as :func:`lbm.kernels.stream_collide_pull` (BGK, Eq. 1; body force,
+Eq. 9 or Guo; half-way bounce-back walls; periodic axes), with the same arithmetic per
+node, but the populations live in **one** buffer that two alternating kernels update in
+place.  Each node reads exactly the memory locations it writes, so no step needs a
+second array, nodes never conflict between threads, and main-memory traffic per node
+update is 15 loads + 15 stores, without the write-allocate reads that a two-array step
+pays for its destination.
+
+Buffer phases (``buf`` has the layout of :mod:`lbm`, ``buf[q, z, y, x]``)
+-------------------------------------------------------------------------
+``SWAPPED``
+    ``buf[opp(q), x] = f*_q(x)``: the post-collision populations of the current time,
+    each stored in the slot of its opposite direction.  :func:`aa_step_stream` advances
+    it to ``STREAMED``.
+``STREAMED``
+    ``buf[q, x + c_q] = f*_q(x)`` for every fluid ``x`` whose neighbour ``x + c_q`` is a
+    fluid node inside the domain (periodic axes wrap); ``buf[opp(q), x] = f*_q(x)`` where
+    that neighbour is a wall (half-way bounce-back).  The buffer thus holds, at each node,
+    the populations that the next collision reads.  :func:`aa_step_local` advances it to
+    ``SWAPPED``.
+
+Solid nodes are never read as a source and never written by :func:`aa_step_stream`;
+they hold the rest state ``w_q`` (symmetric, so valid in either phase).  The post-
+collision populations of the two-array scheme follow from either phase with
+:func:`aa_canonical`; :func:`aa_load_swapped` goes the other way.  Results equal the
+two-array kernel's to round-off (``tests/test_lbm_aa.py``).
+
+Vectorisation (measured at 128^3, 2 threads, alternating repeats)
+-----------------------------------------------------------------
+:func:`aa_step_local` touches only the node itself: one x loop, contiguous loads and
+stores.  :func:`aa_step_stream` pulls with the periodic x neighbour chosen by a
+conditional (as the two-array kernel does), writes the 15 post-collision rows to a
+per-thread row buffer at offset 1 with one wrap element at each end, and then copies
+each row to its destination row with **aligned** stores and shifted loads from the row
+buffer.  Storing the shifted rows directly (``buf[q, k, j, i + 1] = ...``) was slower:
+float32 92 vs 138 MLUPS for this kernel (float64 74 vs 72).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from lbm.kernels import (
+    K_ALPHA_AXIS,
+    K_ALPHA_DIAG,
+    K_BETA,
+    K_C3,
+    K_C9,
+    K_C15,
+    K_C45,
+    K_GX,
+    K_GY,
+    K_GZ,
+    K_OMC,
+    K_OMEGA,
+    K_ONE,
+    K_SHIFT,
+    K_W0,
+    K_WA,
+    K_WD,
+    _fused_pair,
+    _renamed,
+    _rows_fluid,
+)
+from lbm.lattice import CX, CY, CZ, OPPOSITE, W
+
+#: Buffer phases (see the module docstring).
+SWAPPED, STREAMED = 0, 1
+
+_OPTS = {"cache": True, "fastmath": {"contract"}, "error_model": "numpy"}
+
+
+def row_buffer_shape(nx: int) -> tuple[int, int, int, int]:
+    """Shape of the per-thread row buffer of :func:`aa_step_stream`.
+
+    ``(15, n_threads, 1, width)`` with ``width >= nx + 2`` a multiple of 16 elements, so
+    that every row starts on a 64-byte boundary when the buffer does.
+    """
+    width = -(-(nx + 2) // 16) * 16
+    return (15, numba.config.NUMBA_NUM_THREADS, 1, width)
+
+
+@njit(inline="always", **_OPTS)
+def _unpack(consts):
+    """The kernel scalars as one tuple, so inlined helpers take a single argument."""
+    one = consts[K_ONE]
+    zero = one - one
+    beta = consts[K_BETA]
+    return (consts[K_OMEGA], consts[K_OMC], consts[K_ALPHA_AXIS], consts[K_ALPHA_DIAG],
+            consts[K_SHIFT], consts[K_GX], consts[K_GY], consts[K_GZ], consts[K_W0],
+            consts[K_WA], consts[K_WD], beta * consts[K_W0], beta * consts[K_WA],
+            beta * consts[K_WD], one, zero, zero - one, consts[K_C15], consts[K_C3],
+            consts[K_C45], consts[K_C9])
+
+
+@njit(inline="always", **_OPTS)
+def _node(dst, a, b, i, swapped, f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12,
+          f13, f14, cs):
+    """Collide one node's pulled populations; write ``f*_q`` to ``dst[s(q), a, b, i]``.
+
+    ``s(q) = opp(q)`` when ``swapped`` else ``q``.  The arithmetic, in the same order,
+    of :func:`lbm.kernels._fused_row` (Eqs. 1-6, 9).
+    """
+    (omega, omc, alpha_a, alpha_d, shift, gx, gy, gz, w0, wa, wd, bw0, bwa, bwd, one, zero,
+     mone, c15, c3, c45, c9) = cs
+    g7 = gx + gy + gz
+    g9 = gx + gy - gz
+    g11 = gx - gy + gz
+    g13 = -gx + gy + gz
+    rho = (f0 + f1 + f2 + f3 + f4 + f5 + f6 + f7 + f8 + f9 + f10 + f11 + f12
+           + f13 + f14)
+    inv = one / rho
+    ux = (f1 - f2 + f7 - f8 + f9 - f10 + f11 - f12 - f13 + f14) * inv + shift * gx
+    uy = (f3 - f4 + f7 - f8 + f9 - f10 - f11 + f12 + f13 - f14) * inv + shift * gy
+    uz = (f5 - f6 + f7 - f8 - f9 + f10 + f11 - f12 + f13 - f14) * inv + shift * gz
+    base = one - c15 * (ux * ux + uy * uy + uz * uz)
+    sf = -c3 * rho * (ux * gx + uy * gy + uz * gz)
+    dst[0, a, b, i] = omc * f0 + omega * rho * w0 * base + bw0 * sf
+    if swapped:
+        _fused_pair(dst, f1, f2, 2, 1, a, b, i, rho, ux, uy, uz, base, sf, one, zero, zero,
+                    omega, omc, wa, bwa, alpha_a, gx, c3, c45, c9)
+        _fused_pair(dst, f3, f4, 4, 3, a, b, i, rho, ux, uy, uz, base, sf, zero, one, zero,
+                    omega, omc, wa, bwa, alpha_a, gy, c3, c45, c9)
+        _fused_pair(dst, f5, f6, 6, 5, a, b, i, rho, ux, uy, uz, base, sf, zero, zero, one,
+                    omega, omc, wa, bwa, alpha_a, gz, c3, c45, c9)
+        _fused_pair(dst, f7, f8, 8, 7, a, b, i, rho, ux, uy, uz, base, sf, one, one, one,
+                    omega, omc, wd, bwd, alpha_d, g7, c3, c45, c9)
+        _fused_pair(dst, f9, f10, 10, 9, a, b, i, rho, ux, uy, uz, base, sf, one, one, mone,
+                    omega, omc, wd, bwd, alpha_d, g9, c3, c45, c9)
+        _fused_pair(dst, f11, f12, 12, 11, a, b, i, rho, ux, uy, uz, base, sf, one, mone,
+                    one, omega, omc, wd, bwd, alpha_d, g11, c3, c45, c9)
+        _fused_pair(dst, f13, f14, 14, 13, a, b, i, rho, ux, uy, uz, base, sf, mone, one,
+                    one, omega, omc, wd, bwd, alpha_d, g13, c3, c45, c9)
+    else:
+        _fused_pair(dst, f1, f2, 1, 2, a, b, i, rho, ux, uy, uz, base, sf, one, zero, zero,
+                    omega, omc, wa, bwa, alpha_a, gx, c3, c45, c9)
+        _fused_pair(dst, f3, f4, 3, 4, a, b, i, rho, ux, uy, uz, base, sf, zero, one, zero,
+                    omega, omc, wa, bwa, alpha_a, gy, c3, c45, c9)
+        _fused_pair(dst, f5, f6, 5, 6, a, b, i, rho, ux, uy, uz, base, sf, zero, zero, one,
+                    omega, omc, wa, bwa, alpha_a, gz, c3, c45, c9)
+        _fused_pair(dst, f7, f8, 7, 8, a, b, i, rho, ux, uy, uz, base, sf, one, one, one,
+                    omega, omc, wd, bwd, alpha_d, g7, c3, c45, c9)
+        _fused_pair(dst, f9, f10, 9, 10, a, b, i, rho, ux, uy, uz, base, sf, one, one, mone,
+                    omega, omc, wd, bwd, alpha_d, g9, c3, c45, c9)
+        _fused_pair(dst, f11, f12, 11, 12, a, b, i, rho, ux, uy, uz, base, sf, one, mone,
+                    one, omega, omc, wd, bwd, alpha_d, g11, c3, c45, c9)
+        _fused_pair(dst, f13, f14, 13, 14, a, b, i, rho, ux, uy, uz, base, sf, mone, one,
+                    one, omega, omc, wd, bwd, alpha_d, g13, c3, c45, c9)
+
+
+# The helpers of the general (wall) path are ordinary jitted functions, not numba-inlined:
+# LLVM still inlines them, and numba compiles them once instead of 15 times per kernel.
+@njit(**_OPTS)
+def _wrap(n, v, periodic):
+    """Index ``v`` on an axis of ``n`` nodes: wrapped if periodic; -1 if beyond a face."""
+    if v < 0:
+        return v + n if periodic else -1
+    if v >= n:
+        return v - n if periodic else -1
+    return v
+
+
+@njit(**_OPTS)
+def _neighbour(solid, q, sign, k, j, i, px, py, pz):
+    """Node ``x + sign c_q`` as ``(ok, kk, jj, ii)``; ``ok`` False for a wall or a face."""
+    nz, ny, nx = solid.shape
+    k = np.int64(k)  # a prange index may be unsigned; int64 keeps the sums integral
+    j = np.int64(j)
+    i = np.int64(i)
+    kk = _wrap(nz, k + sign * CZ[q], pz)
+    jj = _wrap(ny, j + sign * CY[q], py)
+    ii = _wrap(nx, i + sign * CX[q], px)
+    if kk < 0 or jj < 0 or ii < 0:
+        return False, k, j, i
+    return solid[kk, jj, ii] == 0, kk, jj, ii
+
+
+@njit(**_OPTS)
+def _pulled(buf, solid, q, k, j, i, px, py, pz):
+    """``f_q(x)`` in phase SWAPPED: ``f*_q(x - c_q)``, or ``f*_opp(q)(x)`` at a wall."""
+    ok, kk, jj, ii = _neighbour(solid, q, -1, k, j, i, px, py, pz)
+    if ok:
+        return buf[OPPOSITE[q], kk, jj, ii]
+    return buf[q, k, j, i]
+
+
+@njit(**_OPTS)
+def _row_general(buf, solid, row, tid, k, j, px, py, pz, cs):
+    """:func:`aa_step_stream` for a row near a wall or a non-periodic face, node by node."""
+    nx = solid.shape[2]
+    for i in range(nx):
+        if solid[k, j, i] != 0:
+            continue
+        _node(row, tid, 0, i + 1, False,
+              _pulled(buf, solid, 0, k, j, i, px, py, pz),
+              _pulled(buf, solid, 1, k, j, i, px, py, pz),
+              _pulled(buf, solid, 2, k, j, i, px, py, pz),
+              _pulled(buf, solid, 3, k, j, i, px, py, pz),
+              _pulled(buf, solid, 4, k, j, i, px, py, pz),
+              _pulled(buf, solid, 5, k, j, i, px, py, pz),
+              _pulled(buf, solid, 6, k, j, i, px, py, pz),
+              _pulled(buf, solid, 7, k, j, i, px, py, pz),
+              _pulled(buf, solid, 8, k, j, i, px, py, pz),
+              _pulled(buf, solid, 9, k, j, i, px, py, pz),
+              _pulled(buf, solid, 10, k, j, i, px, py, pz),
+              _pulled(buf, solid, 11, k, j, i, px, py, pz),
+              _pulled(buf, solid, 12, k, j, i, px, py, pz),
+              _pulled(buf, solid, 13, k, j, i, px, py, pz),
+              _pulled(buf, solid, 14, k, j, i, px, py, pz), cs)
+    # all reads of the row's nodes are done: their locations may now be overwritten
+    for i in range(nx):
+        if solid[k, j, i] != 0:
+            continue
+        for q in range(15):
+            ok, kk, jj, ii = _neighbour(solid, q, 1, k, j, i, px, py, pz)
+            if ok:
+                buf[q, kk, jj, ii] = row[q, tid, 0, i + 1]
+            else:
+                buf[OPPOSITE[q], k, j, i] = row[q, tid, 0, i + 1]
+
+
+@njit(inline="always", **_OPTS)
+def _push(buf, row, tid, q, kd, jd, cx):
+    """``buf[q, kd, jd, x + cx] = f*_q(x)`` for the whole row (x periodic): aligned stores.
+
+    The row buffer holds ``f*_q(x)`` at index ``x + 1``, ``f*_q(nx - 1)`` at 0 and
+    ``f*_q(0)`` at ``nx + 1``, so destination ``i`` reads index ``i + 1 - cx``.
+    """
+    nx = buf.shape[3]
+    s = 1 - cx
+    for i in range(nx):
+        buf[q, kd, jd, i] = row[q, tid, 0, i + s]
+
+
+@njit(parallel=True, **_OPTS)
+def aa_step_stream(buf: np.ndarray, solid: np.ndarray, consts: np.ndarray,
+                   periodic_x: bool, periodic_y: bool, periodic_z: bool,
+                   row: np.ndarray) -> None:
+    """One time step from phase SWAPPED to phase STREAMED, in place.
+
+    Every fluid node pulls ``f_q = f*_q(x - c_q)`` from ``buf[opp(q), x - c_q]`` (or
+    ``f*_opp(q)(x)`` from ``buf[q, x]`` where ``x - c_q`` is a wall or beyond a
+    non-periodic face), collides exactly as the two-array kernel does, and pushes
+    ``f*_q`` to ``buf[q, x + c_q]`` (or ``buf[opp(q), x]`` at a wall).
+
+    Parameters
+    ----------
+    buf : array (15, nz, ny, nx), phase SWAPPED on entry, STREAMED on return.
+    solid : uint8 array (nz, ny, nx), nonzero at wall nodes.
+    consts : array (N_CONSTS,) of the population dtype (:func:`lbm.kernels.kernel_constants`).
+    periodic_x, periodic_y, periodic_z : per-axis periodicity.
+    row : array :func:`row_buffer_shape` ``(nx)`` of the population dtype; overwritten.
+    """
+    nz, ny, nx = solid.shape
+    cs = _unpack(consts)
+    npy = not periodic_y
+    npz = not periodic_z
+    for k in prange(nz):
+        tid = numba.get_thread_id()
+        km = k - 1 if k > 0 else nz - 1
+        kp = k + 1 if k < nz - 1 else 0
+        ozm = (k == 0) & npz
+        ozp = (k == nz - 1) & npz
+        for j in range(ny):
+            jm = j - 1 if j > 0 else ny - 1
+            jp = j + 1 if j < ny - 1 else 0
+            oym = (j == 0) & npy
+            oyp = (j == ny - 1) & npy
+            fast = periodic_x & ((oym | oyp | ozm | ozp) == False)  # noqa: E712 (bitwise)
+            if not (fast and _rows_fluid(solid, km, k, kp, jm, j, jp)):
+                _row_general(buf, solid, row, tid, k, j, periodic_x, periodic_y,
+                             periodic_z, cs)
+                continue
+            for i in range(nx):
+                im = i - 1 if i > 0 else nx - 1
+                ip = i + 1 if i < nx - 1 else 0
+                _node(row, tid, 0, i + 1, False, buf[0, k, j, i], buf[2, k, j, im],
+                      buf[1, k, j, ip], buf[4, k, jm, i], buf[3, k, jp, i], buf[6, km, j, i],
+                      buf[5, kp, j, i], buf[8, km, jm, im], buf[7, kp, jp, ip],
+                      buf[10, kp, jm, im], buf[9, km, jp, ip], buf[12, km, jp, im],
+                      buf[11, kp, jm, ip], buf[14, km, jm, ip], buf[13, kp, jp, im], cs)
+            for q in range(1, 15):  # wrap elements for the shifted copies
+                row[q, tid, 0, 0] = row[q, tid, 0, nx]
+                row[q, tid, 0, nx + 1] = row[q, tid, 0, 1]
+            _push(buf, row, tid, 0, k, j, 0)
+            _push(buf, row, tid, 1, k, j, 1)
+            _push(buf, row, tid, 2, k, j, -1)
+            _push(buf, row, tid, 3, k, jp, 0)
+            _push(buf, row, tid, 4, k, jm, 0)
+            _push(buf, row, tid, 5, kp, j, 0)
+            _push(buf, row, tid, 6, km, j, 0)
+            _push(buf, row, tid, 7, kp, jp, 1)
+            _push(buf, row, tid, 8, km, jm, -1)
+            _push(buf, row, tid, 9, km, jp, 1)
+            _push(buf, row, tid, 10, kp, jm, -1)
+            _push(buf, row, tid, 11, kp, jm, 1)
+            _push(buf, row, tid, 12, km, jp, -1)
+            _push(buf, row, tid, 13, kp, jp, -1)
+            _push(buf, row, tid, 14, km, jm, 1)
+
+
+@njit(inline="always", **_OPTS)
+def _row_fluid(solid, k, j):
+    """True when row (k, j) holds no solid node."""
+    acc = 0
+    for i in range(solid.shape[2]):
+        acc |= solid[k, j, i]
+    return acc == 0
+
+
+@njit(parallel=True, **_OPTS)
+def aa_step_local(buf: np.ndarray, solid: np.ndarray, consts: np.ndarray) -> None:
+    """One time step from phase STREAMED to phase SWAPPED, in place.
+
+    Every fluid node reads its pulled populations ``buf[q, x]``, collides, and writes
+    ``f*_q`` to ``buf[opp(q), x]``; walls and faces were handled by the streaming step.
+    Wall nodes are left as they are (rest state).
+
+    Parameters
+    ----------
+    buf : array (15, nz, ny, nx), phase STREAMED on entry, SWAPPED on return.
+    solid : uint8 array (nz, ny, nx).
+    consts : array (N_CONSTS,) of the population dtype.
+    """
+    nz, ny, nx = solid.shape
+    cs = _unpack(consts)
+    for k in prange(nz):
+        for j in range(ny):
+            if _row_fluid(solid, k, j):
+                for i in range(nx):
+                    _node(buf, k, j, i, True, buf[0, k, j, i], buf[1, k, j, i],
+                          buf[2, k, j, i], buf[3, k, j, i], buf[4, k, j, i], buf[5, k, j, i],
+                          buf[6, k, j, i], buf[7, k, j, i], buf[8, k, j, i], buf[9, k, j, i],
+                          buf[10, k, j, i], buf[11, k, j, i], buf[12, k, j, i],
+                          buf[13, k, j, i], buf[14, k, j, i], cs)
+            else:
+                for i in range(nx):
+                    if solid[k, j, i] != 0:
+                        continue
+                    _node(buf, k, j, i, True, buf[0, k, j, i], buf[1, k, j, i],
+                          buf[2, k, j, i], buf[3, k, j, i], buf[4, k, j, i], buf[5, k, j, i],
+                          buf[6, k, j, i], buf[7, k, j, i], buf[8, k, j, i], buf[9, k, j, i],
+                          buf[10, k, j, i], buf[11, k, j, i], buf[12, k, j, i],
+                          buf[13, k, j, i], buf[14, k, j, i], cs)
+
+
+@njit(parallel=True, cache=True)
+def aa_canonical(buf: np.ndarray, phase: int, solid: np.ndarray, periodic_x: bool,
+                 periodic_y: bool, periodic_z: bool, k0: int, out: np.ndarray) -> None:
+    """Post-collision populations ``f*`` (the two-array state) of z slabs ``k0 ...``.
+
+    Parameters
+    ----------
+    buf : array (15, nz, ny, nx) in ``phase``.
+    phase : SWAPPED or STREAMED.
+    solid : uint8 array (nz, ny, nx).
+    periodic_x, periodic_y, periodic_z : per-axis periodicity.
+    k0 : first slab.
+    out : array (15, nk, ny, nx), receives ``f*`` of slabs ``k0 ... k0 + nk - 1``; wall
+        nodes get the rest state ``w_q``.
+    """
+    nk, ny, nx = out.shape[1:]
+    for kk in prange(nk):
+        k = k0 + kk
+        for j in range(ny):
+            for i in range(nx):
+                if solid[k, j, i] != 0:
+                    for q in range(15):
+                        out[q, kk, j, i] = W[q]
+                    continue
+                for q in range(15):
+                    if phase == SWAPPED:
+                        out[q, kk, j, i] = buf[OPPOSITE[q], k, j, i]
+                        continue
+                    ok, ks, js, i_s = _neighbour(solid, q, 1, k, j, i, periodic_x,
+                                                 periodic_y, periodic_z)
+                    if ok:
+                        out[q, kk, j, i] = buf[q, ks, js, i_s]
+                    else:
+                        out[q, kk, j, i] = buf[OPPOSITE[q], k, j, i]
+
+
+def aa_load_swapped(f: np.ndarray, buf: np.ndarray, k0: int = 0) -> None:
+    """Store post-collision populations ``f`` (15, nk, ny, nx) into ``buf`` (SWAPPED).
+
+    ``buf[opp(q), k0 + kk] = f[q, kk]``, plane by plane (no temporary the size of ``f``).
+    """
+    nk = f.shape[1]
+    for q in range(15):
+        buf[OPPOSITE[q], k0:k0 + nk] = f[q]
+
+
+#: Single-threaded twins for small grids (see :data:`lbm.kernels.SERIAL_BELOW_NODES`).
+aa_step_stream_serial = njit(**_OPTS)(_renamed(aa_step_stream.py_func, "aa_step_stream_serial"))
+aa_step_local_serial = njit(**_OPTS)(_renamed(aa_step_local.py_func, "aa_step_local_serial"))
