@@ -1004,19 +1004,22 @@ def _imb_pair(f_dst, fp, fn, p, n, k, j, i, rho, ux, uy, uz, base_u, vx, vy, vz,
 
 
 @njit(inline="always", **_ROPTS)
-def _imb_span(f_src, f_dst, k, j, i0, i1, dm, dp, km, kp, jm, jp, node_b, node_us,
-              node_mom, om, w0, wa, wd, gx, gy, gz, a1, a2, a3, a4, a5):
-    """Stream + Eq. 14 at nodes ``i0 <= i < i1`` of a row whose 3 x 3 source rows hold no
-    wall node (x periodic); x neighbours ``i + dm``, ``i + dp``.
+def _imb_row(f_src, f_dst, k, j, km, kp, jm, jp, node_b, node_us, node_mom, om, w0, wa, wd,
+             gx, gy, gz, a1, a2, a3, a4, a5):
+    """Stream + Eq. 14 along a whole x row whose 3 x 3 source rows hold no wall node
+    (x periodic).
 
     One loop: 15 population loads, B and u_s, 15 population stores and
-    ``sum_i Omega_i^s c_i`` per node, nothing through scratch.  The offsets are loop
-    invariants, so the loads are contiguous and it vectorises (checked: packed FMA on
-    ymm); a row is three spans, the two periodic end nodes and the interior, as in
-    :func:`lbm.kernels._fused_row`.  Every node takes Eq. 14; ``B = 0`` at the row's
-    uncovered nodes reduces it to Eq. 9.  Arithmetic is float64 whatever the population
-    dtype.
+    ``sum_i Omega_i^s c_i`` per node, nothing through scratch.  As in
+    :func:`lbm.kernels._fused_row` the periodic x neighbour is chosen by a conditional
+    (gathers once vectorised).  Cutting the row into its two end nodes and an interior
+    with loop-invariant offsets (contiguous loads shifted by one node) was 25-35 % slower
+    with 512-bit vectors, where every such load splits a cache line: 64^3 / 128^3 with
+    every row covered, 41.2 / 35.2 against 62.4 / 45.6 MLUPS, results bit-identical.
+    Every node takes Eq. 14; ``B = 0`` at the row's uncovered nodes reduces it to Eq. 9.
+    Arithmetic is float64 whatever the population dtype.
     """
+    nx = f_src.shape[3]
     ga = 0.1 * gx
     gb = 0.1 * gy
     gcz = 0.1 * gz
@@ -1026,9 +1029,9 @@ def _imb_span(f_src, f_dst, k, j, i0, i1, dm, dp, km, kp, jm, jp, node_b, node_u
     g13 = 0.1 * (-gx + gy + gz)
     a12 = a1 + a2
     a34 = a3 + a4
-    for i in range(i0, i1):
-        im = i + dm
-        ip = i + dp
+    for i in range(nx):
+        im = i - 1 if i > 0 else nx - 1
+        ip = i + 1 if i < nx - 1 else 0
         f0 = np.float64(f_src[0, k, j, i])
         f1 = np.float64(f_src[1, k, j, im])
         f2 = np.float64(f_src[2, k, j, ip])
@@ -1148,20 +1151,9 @@ def stream_collide_imb_rows(f_src, f_dst, solid, tau, gx, gy, gz, px, py, pz, no
                     _fused_row(f_src, f_dst, k, j, km, kp, jm, jp, om, 1.0 - om, w0, wa, wd,
                                0.0, 0.0, 0.0, 0.1, 0.1, 0.0, gx, gy, gz, 1.0, 0.0, -1.0,
                                1.5, 3.0, 4.5, 9.0)
-                elif nx == 1:
-                    _imb_span(f_src, f_dst, k, j, 0, 1, 0, 0, km, kp, jm, jp, node_b,
-                              node_us, node_mom, om, w0, wa, wd, gx, gy, gz, a1, a2, a3, a4,
-                              a5)
-                else:  # the two periodic end nodes, then the interior
-                    _imb_span(f_src, f_dst, k, j, 0, 1, nx - 1, 1, km, kp, jm, jp, node_b,
-                              node_us, node_mom, om, w0, wa, wd, gx, gy, gz, a1, a2, a3, a4,
-                              a5)
-                    _imb_span(f_src, f_dst, k, j, nx - 1, nx, -1, 1 - nx, km, kp, jm, jp,
-                              node_b, node_us, node_mom, om, w0, wa, wd, gx, gy, gz, a1, a2,
-                              a3, a4, a5)
-                    _imb_span(f_src, f_dst, k, j, 1, nx - 1, -1, 1, km, kp, jm, jp, node_b,
-                              node_us, node_mom, om, w0, wa, wd, gx, gy, gz, a1, a2, a3, a4,
-                              a5)
+                else:
+                    _imb_row(f_src, f_dst, k, j, km, kp, jm, jp, node_b, node_us, node_mom,
+                             om, w0, wa, wd, gx, gy, gz, a1, a2, a3, a4, a5)
                 continue
             _pull_row(t, tid, 0, f_src, 0, k, j, k, j, solid, 0, px, False)
             _pull_row(t, tid, 1, f_src, 2, k, j, k, j, solid, 1, px, False)
