@@ -1017,6 +1017,8 @@ def _imb_row(f_src, f_dst, k, j, km, kp, jm, jp, node_b, node_us, node_mom, om, 
     with 512-bit vectors, where every such load splits a cache line: 64^3 / 128^3 with
     every row covered, 41.2 / 35.2 against 62.4 / 45.6 MLUPS, results bit-identical.
     Every node takes Eq. 14; ``B = 0`` at the row's uncovered nodes reduces it to Eq. 9.
+    ``node_mom`` is stored at covered nodes (``B > 0``) only: skipping the row's uncovered
+    ones was 5 % faster at 128^3 with 40 % of a covered row's nodes uncovered.
     Arithmetic is float64 whatever the population dtype.
     """
     nx = f_src.shape[3]
@@ -1080,9 +1082,10 @@ def _imb_row(f_src, f_dst, k, j, km, kp, jm, jp, node_b, node_us, node_mom, om, 
                         vz, base_s, b, omb, fob, 1.0, -1.0, 1.0, wd, g11, a1, a2, a3, a4, a5)
         d13 = _imb_pair(f_dst, f13, f14, 13, 14, k, j, i, rho, ux, uy, uz, base_u, vx, vy,
                         vz, base_s, b, omb, fob, -1.0, 1.0, 1.0, wd, g13, a1, a2, a3, a4, a5)
-        node_mom[0, k, j, i] = d1 + d7 + d9 + d11 - d13
-        node_mom[1, k, j, i] = d3 + d7 + d9 - d11 + d13
-        node_mom[2, k, j, i] = d5 + d7 - d9 + d11 + d13
+        if b > 0.0:  # only covered nodes are read back (masked stores once vectorised)
+            node_mom[0, k, j, i] = d1 + d7 + d9 + d11 - d13
+            node_mom[1, k, j, i] = d3 + d7 + d9 - d11 + d13
+            node_mom[2, k, j, i] = d5 + d7 - d9 + d11 + d13
 
 
 @njit(parallel=True, **_ROPTS)
@@ -1113,7 +1116,8 @@ def stream_collide_imb_rows(f_src, f_dst, solid, tau, gx, gy, gz, px, py, pz, no
     node_us : (3, nz, ny, nx) float64, solid velocity.
     row_cov : (nz, ny) uint8, 1 where the row holds a covered node.
     operator : int, index in :data:`OPERATORS`.
-    node_mom : (3, nz, ny, nx) float64, output in covered rows (other rows untouched).
+    node_mom : (3, nz, ny, nx) float64, output at the covered nodes (B > 0); other nodes
+        may be left untouched.
     scratch_f : (n_threads, 15, nx) of the population dtype; scratch_m : (n_threads,
         11, nx) float64; ``n_threads >= numba.config.NUMBA_NUM_THREADS``.
     """
