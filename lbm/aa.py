@@ -44,28 +44,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from lbm.kernels import (
-    K_ALPHA_AXIS,
-    K_ALPHA_DIAG,
-    K_BETA,
-    K_C3,
-    K_C9,
-    K_C15,
-    K_C45,
-    K_GX,
-    K_GY,
-    K_GZ,
-    K_OMC,
-    K_OMEGA,
-    K_ONE,
-    K_SHIFT,
-    K_W0,
-    K_WA,
-    K_WD,
-    _fused_pair,
-    _renamed,
-    _rows_fluid,
-)
+from lbm.kernels import _node, _renamed, _rows_fluid, _unpack
 from lbm.lattice import CX, CY, CZ, OPPOSITE, W
 
 #: Buffer phases (see the module docstring).
@@ -82,74 +61,6 @@ def row_buffer_shape(nx: int) -> tuple[int, int, int, int]:
     """
     width = -(-(nx + 2) // 16) * 16
     return (15, numba.config.NUMBA_NUM_THREADS, 1, width)
-
-
-@njit(inline="always", **_OPTS)
-def _unpack(consts):
-    """The kernel scalars as one tuple, so inlined helpers take a single argument."""
-    one = consts[K_ONE]
-    zero = one - one
-    beta = consts[K_BETA]
-    return (consts[K_OMEGA], consts[K_OMC], consts[K_ALPHA_AXIS], consts[K_ALPHA_DIAG],
-            consts[K_SHIFT], consts[K_GX], consts[K_GY], consts[K_GZ], consts[K_W0],
-            consts[K_WA], consts[K_WD], beta * consts[K_W0], beta * consts[K_WA],
-            beta * consts[K_WD], one, zero, zero - one, consts[K_C15], consts[K_C3],
-            consts[K_C45], consts[K_C9])
-
-
-@njit(inline="always", **_OPTS)
-def _node(dst, a, b, i, swapped, f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12,
-          f13, f14, cs):
-    """Collide one node's pulled populations; write ``f*_q`` to ``dst[s(q), a, b, i]``.
-
-    ``s(q) = opp(q)`` when ``swapped`` else ``q``.  The arithmetic, in the same order,
-    of :func:`lbm.kernels._fused_row` (Eqs. 1-6, 9).
-    """
-    (omega, omc, alpha_a, alpha_d, shift, gx, gy, gz, w0, wa, wd, bw0, bwa, bwd, one, zero,
-     mone, c15, c3, c45, c9) = cs
-    g7 = gx + gy + gz
-    g9 = gx + gy - gz
-    g11 = gx - gy + gz
-    g13 = -gx + gy + gz
-    rho = (f0 + f1 + f2 + f3 + f4 + f5 + f6 + f7 + f8 + f9 + f10 + f11 + f12
-           + f13 + f14)
-    inv = one / rho
-    ux = (f1 - f2 + f7 - f8 + f9 - f10 + f11 - f12 - f13 + f14) * inv + shift * gx
-    uy = (f3 - f4 + f7 - f8 + f9 - f10 - f11 + f12 + f13 - f14) * inv + shift * gy
-    uz = (f5 - f6 + f7 - f8 - f9 + f10 + f11 - f12 + f13 - f14) * inv + shift * gz
-    base = one - c15 * (ux * ux + uy * uy + uz * uz)
-    sf = -c3 * rho * (ux * gx + uy * gy + uz * gz)
-    dst[0, a, b, i] = omc * f0 + omega * rho * w0 * base + bw0 * sf
-    if swapped:
-        _fused_pair(dst, f1, f2, 2, 1, a, b, i, rho, ux, uy, uz, base, sf, one, zero, zero,
-                    omega, omc, wa, bwa, alpha_a, gx, c3, c45, c9)
-        _fused_pair(dst, f3, f4, 4, 3, a, b, i, rho, ux, uy, uz, base, sf, zero, one, zero,
-                    omega, omc, wa, bwa, alpha_a, gy, c3, c45, c9)
-        _fused_pair(dst, f5, f6, 6, 5, a, b, i, rho, ux, uy, uz, base, sf, zero, zero, one,
-                    omega, omc, wa, bwa, alpha_a, gz, c3, c45, c9)
-        _fused_pair(dst, f7, f8, 8, 7, a, b, i, rho, ux, uy, uz, base, sf, one, one, one,
-                    omega, omc, wd, bwd, alpha_d, g7, c3, c45, c9)
-        _fused_pair(dst, f9, f10, 10, 9, a, b, i, rho, ux, uy, uz, base, sf, one, one, mone,
-                    omega, omc, wd, bwd, alpha_d, g9, c3, c45, c9)
-        _fused_pair(dst, f11, f12, 12, 11, a, b, i, rho, ux, uy, uz, base, sf, one, mone,
-                    one, omega, omc, wd, bwd, alpha_d, g11, c3, c45, c9)
-        _fused_pair(dst, f13, f14, 14, 13, a, b, i, rho, ux, uy, uz, base, sf, mone, one,
-                    one, omega, omc, wd, bwd, alpha_d, g13, c3, c45, c9)
-    else:
-        _fused_pair(dst, f1, f2, 1, 2, a, b, i, rho, ux, uy, uz, base, sf, one, zero, zero,
-                    omega, omc, wa, bwa, alpha_a, gx, c3, c45, c9)
-        _fused_pair(dst, f3, f4, 3, 4, a, b, i, rho, ux, uy, uz, base, sf, zero, one, zero,
-                    omega, omc, wa, bwa, alpha_a, gy, c3, c45, c9)
-        _fused_pair(dst, f5, f6, 5, 6, a, b, i, rho, ux, uy, uz, base, sf, zero, zero, one,
-                    omega, omc, wa, bwa, alpha_a, gz, c3, c45, c9)
-        _fused_pair(dst, f7, f8, 7, 8, a, b, i, rho, ux, uy, uz, base, sf, one, one, one,
-                    omega, omc, wd, bwd, alpha_d, g7, c3, c45, c9)
-        _fused_pair(dst, f9, f10, 9, 10, a, b, i, rho, ux, uy, uz, base, sf, one, one, mone,
-                    omega, omc, wd, bwd, alpha_d, g9, c3, c45, c9)
-        _fused_pair(dst, f11, f12, 11, 12, a, b, i, rho, ux, uy, uz, base, sf, one, mone,
-                    one, omega, omc, wd, bwd, alpha_d, g11, c3, c45, c9)
-        _fused_pair(dst, f13, f14, 13, 14, a, b, i, rho, ux, uy, uz, base, sf, mone, one,
-                    one, omega, omc, wd, bwd, alpha_d, g13, c3, c45, c9)
 
 
 # The helpers of the general (wall) path are ordinary jitted functions, not numba-inlined:
@@ -270,7 +181,7 @@ def aa_step_stream(buf: np.ndarray, solid: np.ndarray, consts: np.ndarray,
             jp = j + 1 if j < ny - 1 else 0
             oym = (j == 0) & npy
             oyp = (j == ny - 1) & npy
-            fast = periodic_x & ((oym | oyp | ozm | ozp) == False)  # noqa: E712 (bitwise)
+            fast = periodic_x & ((oym | oyp | ozm | ozp) == False)  # bitwise, see lbm.kernels
             if not (fast and _rows_fluid(solid, km, k, kp, jm, j, jp)):
                 _row_general(buf, solid, row, tid, k, j, periodic_x, periodic_y,
                              periodic_z, cs)

@@ -1121,7 +1121,7 @@ def stream_collide_imb_rows(f_src, f_dst, solid, tau, gx, gy, gz, px, py, pz, no
     scratch_f : (n_threads, 15, nx) of the population dtype; scratch_m : (n_threads,
         11, nx) float64; ``n_threads >= numba.config.NUMBA_NUM_THREADS``.
     """
-    nz, ny, nx = solid.shape
+    nz, ny, _ = solid.shape
     om = 1.0 / tau
     if operator == 0:
         a1, a2, a3, a4, a5 = 1.0, -1.0, 1.0, 0.0, -1.0

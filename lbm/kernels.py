@@ -226,60 +226,81 @@ def _fused_pair(f_dst, fp, fn, p, n, k, j, i, rho, ux, uy, uz, base, sf, sx, sy,
 
 
 @njit(inline="always", **_OPTS)
+def _unpack(consts):
+    """The scalars of ``consts`` (:func:`kernel_constants`) as one tuple, in the order
+    :func:`_node` takes them, so that inlined helpers take a single argument."""
+    one = consts[K_ONE]
+    zero = one - one
+    beta = consts[K_BETA]
+    return (consts[K_OMEGA], consts[K_OMC], consts[K_ALPHA_AXIS], consts[K_ALPHA_DIAG],
+            consts[K_SHIFT], consts[K_GX], consts[K_GY], consts[K_GZ], consts[K_W0],
+            consts[K_WA], consts[K_WD], beta * consts[K_W0], beta * consts[K_WA],
+            beta * consts[K_WD], one, zero, zero - one, consts[K_C15], consts[K_C3],
+            consts[K_C45], consts[K_C9])
+
+
+@njit(inline="always", **_OPTS)
+def _node(dst, a, b, i, swapped, f0, f1, f2, f3, f4, f5, f6, f7, f8, f9, f10, f11, f12,
+          f13, f14, cs):
+    """BGK + body force (Eqs. 1-6, 9) of one node's pulled populations ``f0 ... f14``.
+
+    Writes ``f*_q`` to ``dst[s(q), a, b, i]``, ``s(q) = opp(q)`` when ``swapped`` (the
+    in-place AA step of :mod:`lbm.aa`) else ``q``.  ``cs`` is the tuple of
+    :func:`_unpack`.  The one place the fused kernels spell out the collision; the
+    scratch path (:func:`_collide_pair`) does the same arithmetic in the same order.
+    """
+    (omega, omc, alpha_a, alpha_d, shift, gx, gy, gz, w0, wa, wd, bw0, bwa, bwd, one, zero,
+     mone, c15, c3, c45, c9) = cs
+    g7 = gx + gy + gz
+    g9 = gx + gy - gz
+    g11 = gx - gy + gz
+    g13 = -gx + gy + gz
+    rho = (f0 + f1 + f2 + f3 + f4 + f5 + f6 + f7 + f8 + f9 + f10 + f11 + f12
+           + f13 + f14)
+    inv = one / rho
+    ux = (f1 - f2 + f7 - f8 + f9 - f10 + f11 - f12 - f13 + f14) * inv + shift * gx
+    uy = (f3 - f4 + f7 - f8 + f9 - f10 - f11 + f12 + f13 - f14) * inv + shift * gy
+    uz = (f5 - f6 + f7 - f8 - f9 + f10 + f11 - f12 + f13 - f14) * inv + shift * gz
+    base = one - c15 * (ux * ux + uy * uy + uz * uz)
+    sf = -c3 * rho * (ux * gx + uy * gy + uz * gz)
+    dst[0, a, b, i] = omc * f0 + omega * rho * w0 * base + bw0 * sf
+    s = 1 if swapped else 0  # slot of q is q + s for odd q and q - s for even q
+    _fused_pair(dst, f1, f2, 1 + s, 2 - s, a, b, i, rho, ux, uy, uz, base, sf, one, zero,
+                zero, omega, omc, wa, bwa, alpha_a, gx, c3, c45, c9)
+    _fused_pair(dst, f3, f4, 3 + s, 4 - s, a, b, i, rho, ux, uy, uz, base, sf, zero, one,
+                zero, omega, omc, wa, bwa, alpha_a, gy, c3, c45, c9)
+    _fused_pair(dst, f5, f6, 5 + s, 6 - s, a, b, i, rho, ux, uy, uz, base, sf, zero, zero,
+                one, omega, omc, wa, bwa, alpha_a, gz, c3, c45, c9)
+    _fused_pair(dst, f7, f8, 7 + s, 8 - s, a, b, i, rho, ux, uy, uz, base, sf, one, one, one,
+                omega, omc, wd, bwd, alpha_d, g7, c3, c45, c9)
+    _fused_pair(dst, f9, f10, 9 + s, 10 - s, a, b, i, rho, ux, uy, uz, base, sf, one, one,
+                mone, omega, omc, wd, bwd, alpha_d, g9, c3, c45, c9)
+    _fused_pair(dst, f11, f12, 11 + s, 12 - s, a, b, i, rho, ux, uy, uz, base, sf, one, mone,
+                one, omega, omc, wd, bwd, alpha_d, g11, c3, c45, c9)
+    _fused_pair(dst, f13, f14, 13 + s, 14 - s, a, b, i, rho, ux, uy, uz, base, sf, mone, one,
+                one, omega, omc, wd, bwd, alpha_d, g13, c3, c45, c9)
+
+
+@njit(inline="always", **_OPTS)
 def _fused_row(f_src, f_dst, k, j, km, kp, jm, jp, omega, omc, w0, wa, wd, bw0, bwa, bwd,
                alpha_a, alpha_d, shift, gx, gy, gz, one, zero, mone, c15, c3, c45, c9):
     """Stream + collide one x row whose 3 x 3 source rows hold no solid node (x periodic).
 
     One loop over the whole row with the periodic x neighbour chosen by a conditional:
     15 loads and 15 stores per node and nothing else, which LLVM vectorises (checked:
-    packed FMA on ymm).  Same arithmetic, in the same order, as the scratch path.
+    packed FMA on ymm).  The collision is :func:`_node`.
     """
     nx = f_src.shape[3]
-    g7 = gx + gy + gz
-    g9 = gx + gy - gz
-    g11 = gx - gy + gz
-    g13 = -gx + gy + gz
+    cs = (omega, omc, alpha_a, alpha_d, shift, gx, gy, gz, w0, wa, wd, bw0, bwa, bwd, one,
+          zero, mone, c15, c3, c45, c9)
     for i in range(nx):
         im = i - 1 if i > 0 else nx - 1
         ip = i + 1 if i < nx - 1 else 0
-        f0 = f_src[0, k, j, i]
-        f1 = f_src[1, k, j, im]
-        f2 = f_src[2, k, j, ip]
-        f3 = f_src[3, k, jm, i]
-        f4 = f_src[4, k, jp, i]
-        f5 = f_src[5, km, j, i]
-        f6 = f_src[6, kp, j, i]
-        f7 = f_src[7, km, jm, im]
-        f8 = f_src[8, kp, jp, ip]
-        f9 = f_src[9, kp, jm, im]
-        f10 = f_src[10, km, jp, ip]
-        f11 = f_src[11, km, jp, im]
-        f12 = f_src[12, kp, jm, ip]
-        f13 = f_src[13, km, jm, ip]
-        f14 = f_src[14, kp, jp, im]
-        rho = (f0 + f1 + f2 + f3 + f4 + f5 + f6 + f7 + f8 + f9 + f10 + f11 + f12
-               + f13 + f14)
-        inv = one / rho
-        ux = (f1 - f2 + f7 - f8 + f9 - f10 + f11 - f12 - f13 + f14) * inv + shift * gx
-        uy = (f3 - f4 + f7 - f8 + f9 - f10 - f11 + f12 + f13 - f14) * inv + shift * gy
-        uz = (f5 - f6 + f7 - f8 - f9 + f10 + f11 - f12 + f13 - f14) * inv + shift * gz
-        base = one - c15 * (ux * ux + uy * uy + uz * uz)
-        sf = -c3 * rho * (ux * gx + uy * gy + uz * gz)
-        f_dst[0, k, j, i] = omc * f0 + omega * rho * w0 * base + bw0 * sf
-        _fused_pair(f_dst, f1, f2, 1, 2, k, j, i, rho, ux, uy, uz, base, sf, one, zero, zero,
-                    omega, omc, wa, bwa, alpha_a, gx, c3, c45, c9)
-        _fused_pair(f_dst, f3, f4, 3, 4, k, j, i, rho, ux, uy, uz, base, sf, zero, one, zero,
-                    omega, omc, wa, bwa, alpha_a, gy, c3, c45, c9)
-        _fused_pair(f_dst, f5, f6, 5, 6, k, j, i, rho, ux, uy, uz, base, sf, zero, zero, one,
-                    omega, omc, wa, bwa, alpha_a, gz, c3, c45, c9)
-        _fused_pair(f_dst, f7, f8, 7, 8, k, j, i, rho, ux, uy, uz, base, sf, one, one, one,
-                    omega, omc, wd, bwd, alpha_d, g7, c3, c45, c9)
-        _fused_pair(f_dst, f9, f10, 9, 10, k, j, i, rho, ux, uy, uz, base, sf, one, one, mone,
-                    omega, omc, wd, bwd, alpha_d, g9, c3, c45, c9)
-        _fused_pair(f_dst, f11, f12, 11, 12, k, j, i, rho, ux, uy, uz, base, sf, one, mone,
-                    one, omega, omc, wd, bwd, alpha_d, g11, c3, c45, c9)
-        _fused_pair(f_dst, f13, f14, 13, 14, k, j, i, rho, ux, uy, uz, base, sf, mone, one,
-                    one, omega, omc, wd, bwd, alpha_d, g13, c3, c45, c9)
+        _node(f_dst, k, j, i, False, f_src[0, k, j, i], f_src[1, k, j, im],
+              f_src[2, k, j, ip], f_src[3, k, jm, i], f_src[4, k, jp, i], f_src[5, km, j, i],
+              f_src[6, kp, j, i], f_src[7, km, jm, im], f_src[8, kp, jp, ip],
+              f_src[9, kp, jm, im], f_src[10, km, jp, ip], f_src[11, km, jp, im],
+              f_src[12, kp, jm, ip], f_src[13, km, jm, ip], f_src[14, kp, jp, im], cs)
 
 
 @njit(inline="always", **_OPTS)

@@ -130,7 +130,7 @@ def test_aa_memory_and_refusals():
         assert s.bytes_per_cell == 15 * size + 1  # one population buffer + the mask
         assert s._buf.ctypes.data % 64 == 0
     with pytest.raises(AttributeError, match="scheme='two_array'.*populations"):
-        s.f
+        _ = s.f
     with pytest.raises(AttributeError, match="scheme='two_array'"):
         s.swap()
     with pytest.raises(ValueError, match="replacement kernel needs scheme='two_array'"):
