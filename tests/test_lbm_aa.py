@@ -61,6 +61,9 @@ def test_aa_equals_two_array(shape, periodic, dtype):
         np.testing.assert_allclose(aa.populations(), ref.f, rtol=0, atol=ATOL[dtype])
     np.testing.assert_allclose(aa.density(), ref.density(), rtol=0, atol=ATOL[dtype])
     np.testing.assert_allclose(aa.velocity(), ref.velocity(), rtol=0, atol=ATOL[dtype])
+    # the largest Mach number is a max over nodes of |u| / c_s, accumulated in float64
+    # from the populations: 1e-6 relative holds while those agree to ~1e-7 relative, which
+    # both dtypes do here (they are bit-identical on this machine)
     assert aa.check_health() == pytest.approx(ref.check_health(), rel=1e-6)
 
 
