@@ -416,6 +416,27 @@ def test_footprint_random_spheres_match_reference():
         np.testing.assert_allclose(got.reshape(shape), ref, rtol=0, atol=1e-15)
 
 
+def test_entry_slots_tile_in_spatial_order():
+    """Slots are laid out in the spatial order of the centres (not the particle order),
+    disjoint, of footprint_capacity entries each, and owned by their particle."""
+    rng = np.random.default_rng(5)
+    n = 40
+    pos = rng.uniform(0.0, 12.0, (n, 3))
+    radii = rng.uniform(0.6, 2.4, n)
+    cp = imb.IMBCoupling((12, 12, 12), 0.8)
+    cp.set_particles(pos, radii)
+    caps = np.array([imb.footprint_capacity(r) for r in radii])
+    by_start = np.argsort(cp.offsets[:n])
+    np.testing.assert_array_equal(by_start, imb.spatial_order(cp.positions))
+    ends = cp.offsets[by_start] + caps[by_start]
+    np.testing.assert_array_equal(cp.offsets[by_start][1:], ends[:-1])
+    assert cp.offsets[by_start[0]] == 0 and ends[-1] == cp.offsets[n] == cp.entry_b.size
+    for p in range(n):
+        s = cp.offsets[p]
+        assert (cp.entry_owner[s:s + caps[p]] == p).all()
+        assert cp.counts[p] <= caps[p]
+
+
 def test_covered_table_matches_reference():
     pos, radii, vel, omg = _particles()
     cp = imb.IMBCoupling(SHAPE, 0.7, subcells=4)
