@@ -22,14 +22,17 @@ Data structures (all flat arrays, so the per-step work scales with covered nodes
   covered-node list); ``entry_ijk[3, :]`` holds the node's ``(i, j, k)`` (decoded once
   per re-map, so the per-step kernels do no integer division);
 * the covered-node list ``cov_node[:n_cov]`` (unique flat node indices) with per-node
-  ``cov_bsum`` (sum of B_d, clipped to 1), ``cov_us[3, :]`` (B-weighted solid velocity
-  including rotation, ``v + omega x r``) and ``cov_mom[3, :]`` (``sum_i Omega_i^s c_i``);
+  ``cov_bsum`` (sum of B_d, clipped to 1) and ``cov_mom[3, :]`` (``sum_i Omega_i^s c_i``);
+  ``cov_shared[:n_shared]``, the covered indices of the nodes several particles share;
 * the grid map ``cov_index[z, y, x]`` (int32): the node's covered index or -1, which is
   also the flag that sends uncovered nodes down the plain BGK path of the fused kernel;
 * the node -> entries table ``cov_start`` / ``cov_entry`` (so the per-node solid state
   is computed in parallel over covered nodes without write races);
-* dense copies on the grid for the row kernel: ``node_b[z, y, x]`` (sum of B, 0 where
-  uncovered), ``node_us[3, z, y, x]``, ``node_mom[3, z, y, x]`` and the row flags
+* dense fields on the grid: ``node_b[z, y, x]`` (sum of B, 0 where uncovered),
+  ``node_us[3, z, y, x]`` (the B-weighted solid velocity including rotation,
+  ``v + omega x r``, at covered nodes; :attr:`IMBCoupling.cov_us` lists it by covered
+  index), ``node_mom[3, z, y, x]``, ``node_owner[z, y, x]`` (int32: the particle at
+  single-owner nodes, :data:`SHARED_NODE` or :data:`UNCOVERED_NODE`) and the row flags
   ``row_cov[z, y]`` (1 where an x row holds a covered node).
 
 Step kernels
@@ -74,6 +77,9 @@ SOLID_FRACTION_METHODS: tuple[str, ...] = ("subcell", "distance")
 #: wall mask, float32 or float64) and ``"fused"`` (:func:`stream_collide_imb`, the scalar
 #: per-node reference: float64, no wall mask).
 KERNELS: tuple[str, ...] = ("rows", "fused")
+#: ``node_owner`` values of a node that several particles cover and of one none covers.
+SHARED_NODE = -2
+UNCOVERED_NODE = -1
 #: Suggested ``remap_tolerance`` for freely moving particles (lattice units, a fraction of
 #: dx).  Measured on an a/dx = 3 sphere moving at 0.011 dx per step through a 20^3
 #: periodic box (tau 0.8, subcells 8), against re-mapping every step: the mean drag changes
@@ -391,7 +397,7 @@ def entry_coordinates(which, offsets, counts, entry_node, nx, ny, entry_ijk):
     """Node indices ``(i, j, k)`` of the entries of the particles in ``which``.
 
     Decoding a flat node index costs two integer divisions; done here once per re-map
-    (in parallel), the per-step kernels (:func:`node_solid_state`,
+    (in parallel), the per-step kernels (:func:`node_solid_velocity`,
     :func:`particle_force_torque`) read the coordinates instead.
 
     Parameters
@@ -415,7 +421,8 @@ def entry_coordinates(which, offsets, counts, entry_node, nx, ny, entry_ijk):
 
 @njit(cache=True)
 def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n_cov_old,
-                  cov_start, cov_entry, cov_cursor, node_b, row_cov, nx):
+                  cov_start, cov_entry, cov_cursor, node_b, row_cov, nx, node_owner,
+                  cov_shared):
     """Rebuild the covered-node list and its node -> entries table (serial, O(entries)).
 
     Parameters
@@ -433,16 +440,21 @@ def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n
     node_b : (nz * ny * nx,) float64, the dense sum of B; reset to 0 at the old nodes.
     row_cov : (nz * ny,) uint8, output: 1 where an x row holds a covered node.
     nx : int, row length.
+    node_owner : (nz * ny * nx,) int32, output: the particle at nodes only it covers,
+        :data:`SHARED_NODE` where several do, :data:`UNCOVERED_NODE` elsewhere (the old
+        nodes are reset first).
+    cov_shared : (capacity,) int64, output: the covered indices of the shared nodes.
 
     Returns
     -------
-    int, number of covered nodes.
+    (int, int), numbers of covered and of shared nodes.
     """
     for c in range(n_cov_old):
         node = cov_node[c]
         cov_index[node] = -1
         node_b[node] = 0.0
         row_cov[node // nx] = 0
+        node_owner[node] = UNCOVERED_NODE
     n = 0
     for p in range(counts.size):
         s = offsets[p]
@@ -455,11 +467,18 @@ def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n
                 cov_node[c] = node
                 cov_start[c + 1] = 0
                 row_cov[node // nx] = 1
+                node_owner[node] = p
                 n += 1
+            else:
+                node_owner[node] = SHARED_NODE
             cov_start[c + 1] += 1
             entry_cov[e] = c
     cov_start[0] = 0
+    n_shared = 0
     for c in range(n):
+        if cov_start[c + 1] > 1:
+            cov_shared[n_shared] = c
+            n_shared += 1
         cov_start[c + 1] += cov_start[c]
         cov_cursor[c] = cov_start[c]
     for p in range(counts.size):
@@ -468,7 +487,7 @@ def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n
             c = entry_cov[e]
             cov_entry[cov_cursor[c]] = e
             cov_cursor[c] += 1
-    return n
+    return n, n_shared
 
 
 def build_covered_reference(offsets, counts, entry_node):
@@ -536,34 +555,29 @@ def _shared_node_velocity(t0, t1, cov_entry, entry_owner, entry_b, entry_ijk, po
 
 
 @njit(cache=True, inline="always")
-def _store_us(c, node, ux, uy, uz, cov_us, node_us):
-    """Write the solid velocity of covered node ``c`` (grid index ``node``)."""
-    cov_us[0, c] = ux
-    cov_us[1, c] = uy
-    cov_us[2, c] = uz
-    node_us[0, node] = ux
-    node_us[1, node] = uy
-    node_us[2, node] = uz
+def _weight(eps, tm, weighting):
+    """B_d of a node with solid fraction ``eps``: Eq. 15 (``weighting == 0``) or Eq. 16
+    (``tm = tau - 1/2``)."""
+    if weighting == 0:
+        return eps
+    return eps * tm / ((1.0 - eps) + tm)
 
 
 @njit(cache=True, parallel=True)
-def node_solid_state(order, offsets, counts, entry_node, entry_cov, entry_ijk, cov_start,
-                     cov_entry, entry_owner, entry_eps, positions, velocities, omegas,
-                     nx, ny, nz, px, py, pz, tau, weighting, n_cov, cov_bsum, cov_us,
-                     entry_b, node_b, node_us, entry_single):
-    """Per-node sum of B_d and B-weighted solid velocity (modified IMB, Owen et al. 2011).
+def node_weights(order, offsets, counts, entry_node, entry_cov, cov_start, cov_entry,
+                 entry_eps, tau, weighting, cov_shared, n_shared, cov_bsum, entry_b, node_b):
+    """Per-node sum of B_d (modified IMB, Owen et al. 2011), after a re-map.
 
     ``B_d`` is Eq. 15 (``weighting == 0``) or Eq. 16 (``weighting == 1``) of the entry's
-    eps_d; ``u_s = sum_d B_d (v_d + omega_d x r_d) / sum_d B_d``.  Where overlapping
-    particles give ``sum_d B_d > 1`` every B_d at that node is divided by the sum, so
-    the node is at most fully solid.
+    eps_d.  Where overlapping particles give ``sum_d B_d > 1`` every B_d at that node is
+    divided by the sum, so the node is at most fully solid.  The solid velocity is
+    :func:`node_solid_velocity`'s.
 
     Two parallel passes, neither with write races: (1) over particles, the entries that
     are the only one at their node (almost all of them: footprints overlap only where
-    particles nearly touch) write their node directly, ``B = B_d`` (<= 1) and
-    ``u_s = v_d + omega_d x r_d``, reading the particle's state once and its entries in
-    order; (2) over covered nodes, those holding several entries sum them through the
-    ``cov_start`` / ``cov_entry`` table (each node owns its entries).
+    particles nearly touch) write their node directly, ``B = B_d`` (<= 1); (2) over the
+    shared nodes, their entries through the ``cov_start`` / ``cov_entry`` table (each
+    node owns its entries).
 
     Parameters
     ----------
@@ -571,23 +585,15 @@ def node_solid_state(order, offsets, counts, entry_node, entry_cov, entry_ijk, c
         :func:`particle_force_torque`; the result does not depend on it).
     offsets, counts, entry_node : entry slots (see module docstring).
     entry_cov : (offsets[-1],) int64, covered index of each entry (:func:`build_covered`).
-    entry_ijk : (3, offsets[-1]) int32, node coordinates (:func:`entry_coordinates`).
     cov_start, cov_entry : the node -> entries table (:func:`build_covered`).
-    entry_owner : (offsets[-1],) int64, the particle of each entry slot.
     entry_eps : (offsets[-1],) float64, eps_d of each entry.
-    positions, velocities, omegas : (n, 3) float64, lattice units.
-    nx, ny, nz, px, py, pz : grid size and periodic axes.
     tau : float, BGK relaxation time (Eq. 16).
     weighting : int, index in :data:`WEIGHTINGS`.
-    n_cov : int, number of covered nodes.
+    cov_shared, n_shared : the shared covered nodes (:func:`build_covered`).
     cov_bsum : (>= n_cov,) float64, output: sum of B_d clipped to 1.
-    cov_us : (3, >= n_cov) float64, output.
     entry_b : (offsets[-1],) float64, output: the B_d actually used.
     node_b : (nz * ny * nx,) float64, output: ``cov_bsum`` on the grid (0 elsewhere is
         kept by :func:`build_covered`).
-    node_us : (3, nz * ny * nx) float64, output: ``cov_us`` on the grid.
-    entry_single : (offsets[-1],) uint8, output: 1 where the entry is the only one at its
-        node (read by :func:`node_solid_velocity`).
     """
     tm = tau - 0.5
     for w in prange(counts.size):
@@ -596,103 +602,97 @@ def node_solid_state(order, offsets, counts, entry_node, entry_cov, entry_ijk, c
         for e in range(s, s + counts[p]):
             c = entry_cov[e]
             if cov_start[c + 1] - cov_start[c] != 1:
-                entry_single[e] = 0
                 continue
-            entry_single[e] = 1
-            eps = entry_eps[e]
-            if weighting == 0:
-                b = eps
-            else:
-                b = eps * tm / ((1.0 - eps) + tm)
-            ux, uy, uz = _entry_velocity(e, p, entry_ijk, positions, velocities, omegas,
-                                         nx, ny, nz, px, py, pz)
-            node = entry_node[e]
+            b = _weight(entry_eps[e], tm, weighting)
             entry_b[e] = b
             cov_bsum[c] = b
-            node_b[node] = b
-            _store_us(c, node, ux, uy, uz, cov_us, node_us)
-    for c in prange(n_cov):
+            node_b[entry_node[e]] = b
+    for w in prange(n_shared):
+        c = cov_shared[w]
         t0 = cov_start[c]
         t1 = cov_start[c + 1]
-        if t1 - t0 == 1:
-            continue
+        bs = 0.0
         for t in range(t0, t1):
             e = cov_entry[t]
-            eps = entry_eps[e]
-            if weighting == 0:
-                entry_b[e] = eps
-            else:
-                entry_b[e] = eps * tm / ((1.0 - eps) + tm)
-        bs, sx, sy, sz = _shared_node_velocity(t0, t1, cov_entry, entry_owner, entry_b,
-                                               entry_ijk, positions, velocities, omegas,
-                                               nx, ny, nz, px, py, pz)
+            b = _weight(entry_eps[e], tm, weighting)
+            entry_b[e] = b
+            bs += b
         if bs > 1.0:
             for t in range(t0, t1):
                 entry_b[cov_entry[t]] /= bs
             bs = 1.0
-        node = entry_node[cov_entry[t0]]
         cov_bsum[c] = bs
-        node_b[node] = bs
-        _store_us(c, node, sx, sy, sz, cov_us, node_us)
+        node_b[entry_node[cov_entry[t0]]] = bs
+
+
+@njit(cache=True, parallel=True)
+def node_solid_velocity(node_owner, row_cov, positions, velocities, omegas, px, py, pz,
+                        cov_shared, n_shared, cov_start, cov_entry, entry_owner, entry_b,
+                        entry_ijk, entry_node, node_us):
+    """Solid velocity u_s of Eq. 14 at every covered node, from the particles' state.
+
+    ``u_s = v_d + omega_d x r`` at a node only particle ``d`` covers, and the B-weighted
+    mean ``sum_d B_d u_d / sum_d B_d`` at a shared one (modified IMB); ``r`` is the
+    minimum image of the node centre minus the particle centre.  Called every coupled
+    step (the centres and velocities change even when no footprint does), after
+    :func:`node_weights` when one did.
+
+    Single-owner nodes are done over the grid, x rows of the covered rows in memory
+    order (prange over z), the particle read from ``node_owner``: the stores then stream
+    and the particle state is a small table that stays in cache.  Looping over each
+    particle's entries instead, with its state in registers and the stores scattered
+    over the grid, took 19.5 against 7.0 ms at 128^3 with 35 % coverage (1.3 M entries)
+    and 1.17 against 0.58 ms at 64^3 (results bit-identical).  Shared nodes follow, over
+    ``cov_shared`` (at a shared node ``entry_b`` may be the clipped ``B_d / sum``: the
+    weighted mean does not depend on a common factor).
+
+    Parameters
+    ----------
+    node_owner : (nz, ny, nx) int32, from :func:`build_covered`.
+    row_cov : (nz, ny) uint8, 1 where a row holds a covered node.
+    positions, velocities, omegas : (n, 3) float64, lattice units.
+    px, py, pz : bool, periodic axes.
+    cov_shared, n_shared : the shared covered nodes (:func:`build_covered`).
+    cov_start, cov_entry : the node -> entries table (:func:`build_covered`).
+    entry_owner : (offsets[-1],) int64, the particle of each entry slot.
+    entry_b : (offsets[-1],) float64, B_d from :func:`node_weights`.
+    entry_ijk : (3, offsets[-1]) int32, node coordinates (:func:`entry_coordinates`).
+    entry_node : (offsets[-1],) int64, flat node of each entry.
+    node_us : (3, nz, ny, nx) float64, output at covered nodes (others untouched).
+    """
+    nz, ny, nx = node_owner.shape
+    for k in prange(nz):
+        for j in range(ny):
+            if row_cov[k, j] == 0:
+                continue
+            for i in range(nx):
+                p = node_owner[k, j, i]
+                if p >= 0:
+                    rx = _min_image(i + 0.5 - positions[p, 0], nx, px)
+                    ry = _min_image(j + 0.5 - positions[p, 1], ny, py)
+                    rz = _min_image(k + 0.5 - positions[p, 2], nz, pz)
+                    node_us[0, k, j, i] = (velocities[p, 0] + omegas[p, 1] * rz
+                                           - omegas[p, 2] * ry)
+                    node_us[1, k, j, i] = (velocities[p, 1] + omegas[p, 2] * rx
+                                           - omegas[p, 0] * rz)
+                    node_us[2, k, j, i] = (velocities[p, 2] + omegas[p, 0] * ry
+                                           - omegas[p, 1] * rx)
+    flat = node_us.reshape(3, nz * ny * nx)
+    for w in prange(n_shared):
+        c = cov_shared[w]
+        t0 = cov_start[c]
+        _, sx, sy, sz = _shared_node_velocity(t0, cov_start[c + 1], cov_entry, entry_owner,
+                                              entry_b, entry_ijk, positions, velocities,
+                                              omegas, nx, ny, nz, px, py, pz)
+        node = entry_node[cov_entry[t0]]
+        flat[0, node] = sx
+        flat[1, node] = sy
+        flat[2, node] = sz
 
 
 # ---------------------------------------------------------------------------------------
 # Fused pull stream + collide with the IMB at covered nodes (Eq. 14)
 # ---------------------------------------------------------------------------------------
-
-@njit(cache=True, parallel=True)
-def node_solid_velocity(order, offsets, counts, entry_node, entry_cov, entry_ijk, cov_start,
-                        cov_entry, entry_owner, entry_single, entry_b, positions, velocities,
-                        omegas, nx, ny, nz, px, py, pz, n_cov, cov_us, node_us):
-    """The solid velocity part of :func:`node_solid_state`, with its B_d kept.
-
-    Between re-maps the footprints, and so eps_d, B_d and ``sum B``, do not change; only
-    the particle velocities and centres do.  This recomputes ``u_s = v_d + omega_d x r_d``
-    at single-owner nodes and ``sum_d B_d u_d / sum_d B_d`` at shared ones from the
-    ``entry_b`` and ``entry_single`` that :func:`node_solid_state` wrote at the last
-    re-map, skipping the weighting, the clipping and the B stores (measured 0.6x its time,
-    fracture scene at 35 %).  At shared nodes ``entry_b`` may be the clipped ``B_d / sum``:
-    the weighted mean does not depend on a common factor.
-
-    Parameters
-    ----------
-    As :func:`node_solid_state`; ``entry_single`` and ``entry_b`` are inputs here, and
-    only ``cov_us`` and ``node_us`` are written.
-    """
-    for w in prange(counts.size):
-        p = order[w]
-        s = offsets[p]
-        # the particle's state in locals: the stores below could alias the inputs for all
-        # LLVM knows, so it would reload them for every entry
-        cx = positions[p, 0] - 0.5
-        cy = positions[p, 1] - 0.5
-        cz = positions[p, 2] - 0.5
-        vx = velocities[p, 0]
-        vy = velocities[p, 1]
-        vz = velocities[p, 2]
-        wx = omegas[p, 0]
-        wy = omegas[p, 1]
-        wz = omegas[p, 2]
-        for e in range(s, s + counts[p]):
-            if entry_single[e] == 0:
-                continue
-            rx = _min_image(entry_ijk[0, e] - cx, nx, px)
-            ry = _min_image(entry_ijk[1, e] - cy, ny, py)
-            rz = _min_image(entry_ijk[2, e] - cz, nz, pz)
-            ux = vx + wy * rz - wz * ry
-            uy = vy + wz * rx - wx * rz
-            uz = vz + wx * ry - wy * rx
-            _store_us(entry_cov[e], entry_node[e], ux, uy, uz, cov_us, node_us)
-    for c in prange(n_cov):
-        t0 = cov_start[c]
-        t1 = cov_start[c + 1]
-        if t1 - t0 == 1:
-            continue
-        _, sx, sy, sz = _shared_node_velocity(t0, t1, cov_entry, entry_owner, entry_b,
-                                              entry_ijk, positions, velocities, omegas,
-                                              nx, ny, nz, px, py, pz)
-        _store_us(c, entry_node[cov_entry[t0]], sx, sy, sz, cov_us, node_us)
-
 
 @njit(cache=True, parallel=True)
 def stream_collide_imb(f_src, f_dst, tau, gx, gy, gz, px, py, pz, cov_index, cov_bsum,
@@ -1395,7 +1395,7 @@ def torque_to_si(torque: np.ndarray, dx_m: float, dt_s: float,
 
 def node_solid_state_reference(footprints, positions, velocities, omegas, shape, periodic,
                                tau, weighting):
-    """NumPy reference of :func:`node_solid_state` with dense fields.
+    """NumPy reference of :func:`node_weights` + :func:`node_solid_velocity`, dense fields.
 
     Parameters
     ----------
@@ -1569,6 +1569,7 @@ class IMBCoupling:
         self.node_us = np.zeros((3,) + self.shape)
         self.node_mom = np.zeros((3,) + self.shape)
         self.row_cov = np.zeros((nz, ny), dtype=np.uint8)
+        self.node_owner = np.full(self.shape, UNCOVERED_NODE, dtype=np.int32)
         #: Cumulative seconds spent in footprint updates and in the per-node solid state.
         self.solid_fraction_time_s = 0.0
         self.solid_state_time_s = 0.0
@@ -1648,7 +1649,6 @@ class IMBCoupling:
         self.entry_b = np.zeros(total)
         self.entry_cov = np.zeros(total, dtype=np.int64)
         self.entry_owner = np.repeat(slot_order, caps[slot_order])
-        self.entry_single = np.zeros(total, dtype=np.uint8)
         self.entry_ijk = np.zeros((3, total), dtype=np.int32)
         self.cov_entry = np.zeros(total, dtype=np.int64)
         ncap = min(total, self.cov_index.size)
@@ -1656,11 +1656,13 @@ class IMBCoupling:
         self.cov_cursor = np.zeros(ncap, dtype=np.int64)
         self.cov_node = np.zeros(ncap, dtype=np.int64)
         self.cov_bsum = np.zeros(ncap)
-        self.cov_us = np.zeros((3, ncap))
+        self.cov_shared = np.zeros(ncap, dtype=np.int64)
+        self.n_shared = 0
         self.cov_mom = np.zeros((3, ncap))
         self.cov_index.fill(-1)
         self.node_b.fill(0.0)
         self.row_cov.fill(0)
+        self.node_owner.fill(UNCOVERED_NODE)
         self.n_cov = 0
         self.force = np.zeros((n, 3))
         self.torque = np.zeros((n, 3))
@@ -1710,35 +1712,35 @@ class IMBCoupling:
                               self.entry_ijk)
             self._mapped[which] = self.positions[which]
             self._order = spatial_order(self._mapped)
-        self.n_cov = build_covered(self.offsets, self.counts, self.entry_node, self.entry_cov,
-                                   self.cov_index.reshape(-1), self.cov_node, self.n_cov,
-                                   self.cov_start, self.cov_entry, self.cov_cursor,
-                                   self.node_b.reshape(-1), self.row_cov.reshape(-1), nx)
+        self.n_cov, self.n_shared = build_covered(
+            self.offsets, self.counts, self.entry_node, self.entry_cov,
+            self.cov_index.reshape(-1), self.cov_node, self.n_cov, self.cov_start,
+            self.cov_entry, self.cov_cursor, self.node_b.reshape(-1),
+            self.row_cov.reshape(-1), nx, self.node_owner.reshape(-1), self.cov_shared)
         self.solid_fraction_time_s += time.perf_counter() - t0
         self._update_state()
 
     def _update_state(self, velocities_only: bool = False) -> None:
-        """Node B and solid velocity from the entries (:func:`node_solid_state`); with
-        ``velocities_only`` (no footprint changed since the last call) only the solid
-        velocity (:func:`node_solid_velocity`)."""
-        nz, ny, nx = self.shape
+        """Node B (:func:`node_weights`, unless ``velocities_only``: no footprint changed
+        since the last call) and the solid velocity (:func:`node_solid_velocity`)."""
         px, py, pz = self.periodic
         t0 = time.perf_counter()
-        if velocities_only:
-            node_solid_velocity(self._order, self.offsets, self.counts, self.entry_node,
-                                self.entry_cov, self.entry_ijk, self.cov_start, self.cov_entry,
-                                self.entry_owner, self.entry_single, self.entry_b,
-                                self.positions, self.velocities, self.omegas, nx, ny, nz,
-                                px, py, pz, self.n_cov, self.cov_us, self.node_us.reshape(3, -1))
-        else:
-            node_solid_state(self._order, self.offsets, self.counts, self.entry_node,
-                             self.entry_cov, self.entry_ijk, self.cov_start, self.cov_entry,
-                             self.entry_owner, self.entry_eps, self.positions, self.velocities,
-                             self.omegas, nx, ny, nz, px, py, pz, self.tau,
-                             self.weighting_code, self.n_cov, self.cov_bsum, self.cov_us,
-                             self.entry_b, self.node_b.reshape(-1), self.node_us.reshape(3, -1),
-                             self.entry_single)
+        if not velocities_only:
+            node_weights(self._order, self.offsets, self.counts, self.entry_node,
+                         self.entry_cov, self.cov_start, self.cov_entry, self.entry_eps,
+                         self.tau, self.weighting_code, self.cov_shared, self.n_shared,
+                         self.cov_bsum, self.entry_b, self.node_b.reshape(-1))
+        node_solid_velocity(self.node_owner, self.row_cov, self.positions, self.velocities,
+                            self.omegas, px, py, pz, self.cov_shared, self.n_shared,
+                            self.cov_start, self.cov_entry, self.entry_owner, self.entry_b,
+                            self.entry_ijk, self.entry_node, self.node_us)
         self.solid_state_time_s += time.perf_counter() - t0
+
+    @property
+    def cov_us(self) -> np.ndarray:
+        """(3, n_cov) solid velocity at the covered nodes, in covered order (a copy of
+        ``node_us`` there)."""
+        return self.node_us.reshape(3, -1)[:, self.cov_node[:self.n_cov]]
 
     # -- stepping ----------------------------------------------------------------------
     def check_populations(self, f: np.ndarray, name: str = "f") -> None:

@@ -90,8 +90,8 @@ def test_node_solid_state_matches_reference(weighting):
 @pytest.mark.parametrize("weighting", imb.WEIGHTINGS)
 def test_velocity_only_update_equals_full_state(weighting):
     """Moves below the re-map tolerance refresh only u_s (node_solid_velocity); the result
-    must be that of the full node_solid_state on the same footprints, shared nodes (the
-    clipped overlap of _particles) included."""
+    must be that of the full recomputation (node_weights first) on the same footprints,
+    shared nodes (the clipped overlap of _particles) included."""
     pos, radii, vel, omg = _particles()
     cp = imb.IMBCoupling(SHAPE, 0.7, weighting=weighting, subcells=4, remap_tolerance=0.1)
     cp.set_particles(pos, radii, vel, omg)
@@ -104,9 +104,9 @@ def test_velocity_only_update_equals_full_state(weighting):
     b_before = cp.node_b.copy()
     cp._update_state()  # the full recomputation on the same footprints
     np.testing.assert_array_equal(cp.node_b, b_before)
-    # the shared-node mean divides by sum B before or after clipping: round-off only
-    np.testing.assert_allclose(got_node, cp.node_us, rtol=1e-14, atol=1e-17)
-    np.testing.assert_allclose(got_cov, cp.cov_us[:, :cp.n_cov], rtol=1e-14, atol=1e-17)
+    # both paths end in the same node_solid_velocity on the same B_d: bit-identical
+    np.testing.assert_array_equal(got_node, cp.node_us)
+    np.testing.assert_array_equal(got_cov, cp.cov_us[:, :cp.n_cov])
     assert np.abs(got_node).max() > 0.0
 
 
@@ -452,6 +452,15 @@ def test_covered_table_matches_reference():
     assert (flat >= 0).sum() == cp.n_cov
     rows = np.unique(nodes // SHAPE[2])
     np.testing.assert_array_equal(np.flatnonzero(cp.row_cov.reshape(-1)), rows)
+    # node_owner: the particle at single-owner nodes, SHARED_NODE / UNCOVERED_NODE else
+    owner = np.full(cp.cov_index.size, imb.UNCOVERED_NODE)
+    for p in range(cp.counts.size):
+        for node in cp.entry_node[cp.offsets[p]:cp.offsets[p] + cp.counts[p]]:
+            owner[node] = p if owner[node] == imb.UNCOVERED_NODE else imb.SHARED_NODE
+    np.testing.assert_array_equal(cp.node_owner.reshape(-1), owner)
+    shared = [c for c, node in enumerate(got) if owner[node] == imb.SHARED_NODE]
+    assert len(shared) > 0  # _particles overlap
+    np.testing.assert_array_equal(cp.cov_shared[:cp.n_shared], shared)
     assert np.count_nonzero(cp.node_b) == np.count_nonzero(cp.weight_field())
 
 
