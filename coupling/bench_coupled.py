@@ -24,7 +24,12 @@ For every scene it reports, measured in the same process, the two targets of iss
 for ``fracture_35``): the Python orchestration share of the wall time (target <= 5 %) and the
 coupled step relative to the plain LBM step of the same lattice (:class:`lbm.solver.LBMSolver`,
 same shape, periodicity, solid voxel mask of the rock, body force, dtype and tau; target
-<= 2.5x).  Every number is the median of ``--repeats``
+<= 2.5x).  The plain step is timed (``max(--steps, 20)`` steps) right after each repeat
+of the full variant, and ``coupled_over_lbm`` is the median of the per-repeat ratios
+(``coupled_over_lbm_repeats``): on a shared machine whose speed drifts by tens of
+percent within minutes, a plain step timed minutes away from the coupled one moved the
+ratio between 3.1 and 6.2 over four runs of the same code.  Every number is the median
+of ``--repeats``
 pairs of runs of ``--steps`` and ``3 --steps`` coupled steps after one warm-up run (numba
 compilation, caches); the per-step costs are the differences, so that one-off setup
 costs (LIGGGHTS ``run 0``, the first footprint mapping) do not count.
@@ -181,7 +186,8 @@ def _time_run(scene_dict: dict[str, Any], work: Path, wall_probe_steps: int = 0
     return res
 
 
-def _plain_lbm_step_s(scene_dict: dict[str, Any], steps: int, repeats: int) -> float:
+def _plain_solver(scene_dict: dict[str, Any]) -> Any:
+    """The plain :class:`lbm.solver.LBMSolver` of a scene's lattice, compiled and warm."""
     import numpy as np
 
     from coupling.scene import FractureDomain, scene_from_dict
@@ -201,12 +207,20 @@ def _plain_lbm_step_s(scene_dict: dict[str, Any], steps: int, repeats: int) -> f
                    body_force=tuple(float(x) for x in np.asarray(g, dtype=float)),
                    dtype=np.dtype(s.lattice.precision), mach_limit=s.lattice.mach_limit)
     fl.step(2)  # compile / warm caches
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fl.step(steps)
-        times.append((time.perf_counter() - t0) / steps)
-    return statistics.median(times)
+    return fl
+
+
+def _time_plain(fl: Any, steps: int) -> float:
+    """Seconds per plain step of ``fl`` over ``steps`` steps."""
+    t0 = time.perf_counter()
+    fl.step(steps)
+    return (time.perf_counter() - t0) / steps
+
+
+def _plain_lbm_step_s(scene_dict: dict[str, Any], steps: int, repeats: int) -> float:
+    """Median seconds per plain LBM step of the scene's lattice over ``repeats`` runs."""
+    fl = _plain_solver(scene_dict)
+    return statistics.median(_time_plain(fl, steps) for _ in range(repeats))
 
 
 def _steady_per_step(short: dict[str, Any], long: dict[str, Any]) -> tuple[float, dict]:
@@ -245,6 +259,9 @@ def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, An
     warm = copy.deepcopy(vs["full"])
     warm["run"] = {"seconds": 2 * scene.derived.step_dt_s}
     _time_run(warm, work / f"{name}_warm")
+    plain = _plain_solver(vs["full"])
+    plain_steps = max(steps, 20)
+    plain_s, ratios = [], []
     for vname in vs:
         walls, parts_runs, probes = [], [], []
         for r in range(repeats):
@@ -252,6 +269,9 @@ def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, An
             long = _time_run(vs_long[vname], work / f"{name}_{vname}_{r}_long",
                              wall_probe_steps=min(steps, 10) if vname == "full" else 0)
             wall_s, parts_s = _steady_per_step(short, long)
+            if vname == "full":  # the plain step right after, in the same machine state
+                plain_s.append(_time_plain(plain, plain_steps))
+                ratios.append(wall_s / plain_s[-1])
             walls.append(wall_s)
             parts_runs.append(parts_s)
             if "walls_probe_s" in long:
@@ -281,11 +301,11 @@ def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, An
         if vname != "full":
             entry["saving_ms_per_step"] = full_ms - entry["step_ms"]
             entry["saving_pct"] = 100.0 * (full_ms - entry["step_ms"]) / full_ms
-    lbm = _plain_lbm_step_s(vs["full"], max(steps, 20), repeats)
     full = result["variants"]["full"]
     shares = full["parts_share"]
-    result["plain_lbm_step_ms"] = 1e3 * lbm
-    result["coupled_over_lbm"] = full["step_ms"] / (1e3 * lbm)
+    result["plain_lbm_step_ms"] = 1e3 * statistics.median(plain_s)
+    result["coupled_over_lbm"] = statistics.median(ratios)
+    result["coupled_over_lbm_repeats"] = ratios
     result["orchestration_share"] = shares.get("orchestration", 0.0)
     result["non_kernel_share_upper"] = sum(shares.get(k, 0.0)
                                            for k in ("orchestration", "output", "health"))

@@ -66,8 +66,12 @@ def test_plain_lbm_reference_has_the_rock_mask(monkeypatch):
 
 @pytest.mark.slow
 def test_bench_fracture_35_runs(tmp_path):
-    """Two coupled steps of every variant: per-part costs and both target ratios present."""
-    r = bench_coupled.bench_scene("fracture_35", steps=2, repeats=1, work=tmp_path)
+    """The bench's own run length (20 and 60 coupled steps) of every variant: per-part
+    costs and both target ratios present."""
+    # with runs of 2 / 6 and 6 / 18 steps the one-off costs that the difference of the two
+    # runs cancels varied by more than the ~0.2 ms per step orchestration, whose share
+    # then came out negative (-0.14, -0.08)
+    r = bench_coupled.bench_scene("fracture_35", steps=20, repeats=1, work=tmp_path)
     full = r["variants"]["full"]
     assert {"lbm", "imb_map", "dem", "orchestration"} <= set(full["parts_ms_per_step"])
     assert r["particles"] == 301 and r["nodes_xyz"] == [80, 80, 46]
