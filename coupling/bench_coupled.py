@@ -217,12 +217,6 @@ def _time_plain(fl: Any, steps: int) -> float:
     return (time.perf_counter() - t0) / steps
 
 
-def _plain_lbm_step_s(scene_dict: dict[str, Any], steps: int, repeats: int) -> float:
-    """Median seconds per plain LBM step of the scene's lattice over ``repeats`` runs."""
-    fl = _plain_solver(scene_dict)
-    return statistics.median(_time_plain(fl, steps) for _ in range(repeats))
-
-
 def _steady_per_step(short: dict[str, Any], long: dict[str, Any]) -> tuple[float, dict]:
     """Wall time and part times per step (s) from a short and a long run of one variant.
 

@@ -56,10 +56,11 @@ def test_plain_lbm_reference_has_the_rock_mask(monkeypatch):
 
     monkeypatch.setattr(solver, "LBMSolver", Spy)
     d = bench_coupled.fracture_35_scene_dict()
-    t = bench_coupled._plain_lbm_step_s(d, steps=1, repeats=1)
-    assert t > 0.0
+    plain = bench_coupled._plain_solver(d)
+    assert bench_coupled._time_plain(plain, 1) > 0.0
     s = scene_from_dict(d)
     fl = seen["solver"]
+    assert fl is plain
     mask = solid_mask(s.domain.geometry, s.lattice.dx_m, solid_layers=1)
     assert fl.shape == (46, 80, 80) and np.array_equal(fl.solid, mask) and mask.any()
 
