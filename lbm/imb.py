@@ -1637,7 +1637,7 @@ class IMBCoupling:
         # (spatial_order), so that they stream the entry arrays instead of jumping from
         # slot to slot: force/torque 10.2 -> 9.0 ms at 128^3 with 35 % coverage (same
         # process, medians of 11; the velocity refresh 23.9 -> 23.0 ms)
-        slot_order = spatial_order(self._wrap(positions))
+        slot_order = spatial_order(self.positions)
         self.offsets = np.zeros(n + 1, dtype=np.int64)
         ends = np.cumsum(caps[slot_order])
         self.offsets[slot_order] = ends - caps[slot_order]
@@ -1657,6 +1657,8 @@ class IMBCoupling:
         self.cov_node = np.zeros(ncap, dtype=np.int64)
         self.cov_bsum = np.zeros(ncap)
         self.cov_shared = np.zeros(ncap, dtype=np.int64)
+        #: ``cov_us`` kept for the ``fused`` kernel (filled by :meth:`_update_state`).
+        self._cov_us = np.zeros((3, ncap))
         self.n_shared = 0
         self.cov_mom = np.zeros((3, ncap))
         self.cov_index.fill(-1)
@@ -1734,6 +1736,11 @@ class IMBCoupling:
                             self.omegas, px, py, pz, self.cov_shared, self.n_shared,
                             self.cov_start, self.cov_entry, self.entry_owner, self.entry_b,
                             self.entry_ijk, self.entry_node, self.node_us)
+        if self.kernel_code == 1:  # the fused kernel reads u_s by covered index
+            flat = self.node_us.reshape(3, -1)
+            nodes = self.cov_node[:self.n_cov]
+            for d in range(3):
+                np.take(flat[d], nodes, out=self._cov_us[d, :self.n_cov])
         self.solid_state_time_s += time.perf_counter() - t0
 
     @property
@@ -1783,7 +1790,7 @@ class IMBCoupling:
                                   self.torque)
         else:
             stream_collide_imb(f_src, f_dst, self.tau, g[0], g[1], g[2], px, py, pz,
-                               self.cov_index, self.cov_bsum, self.cov_us, self.operator_code,
+                               self.cov_index, self.cov_bsum, self._cov_us, self.operator_code,
                                self.cov_mom, self._scratch)
             particle_force_torque(self._order, self.offsets, self.counts, self.entry_ijk,
                                   self.entry_cov, self.entry_b, self.cov_mom, self.positions,
