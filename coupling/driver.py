@@ -36,7 +36,7 @@ from typing import Any, Self
 
 import numpy as np
 
-from coupling.scene import BoxDomain, FractureDomain, Scene
+from coupling.scene import BoxDomain, FractureDomain, Scene, neighbor_skin_m
 
 #: Part names used in the run summary and the coupled benchmark.
 PARTS = ("lbm", "imb_map", "imb_force", "em", "dem", "output", "health")
@@ -260,7 +260,8 @@ class CoupledSimulation:
             "restitution": mat.restitution, "friction": mat.friction,
             "wall_youngs_modulus_pa": wall.youngs_modulus_pa,
             "wall_poisson_ratio": wall.poisson_ratio,
-            "timestep_s": s.derived.dem_dt_s, "skin_m": 0.25 * dmin, "gravity_m_s2": 0.0,
+            "timestep_s": s.derived.dem_dt_s, "skin_m": neighbor_skin_m(dmin, s.derived),
+            "gravity_m_s2": 0.0,
         }
         if isinstance(s.domain, FractureDomain):
             self._build_fracture_dem(dem, dmin)

@@ -36,7 +36,7 @@ from coupling.fracture import (
     load_packed_state,
     pack_fracture,
 )
-from coupling.scene import FractureDomain, Scene
+from coupling.scene import FractureDomain, Scene, neighbor_skin_m
 
 __all__ = [
     "PACK_CACHE_NAME",
@@ -201,7 +201,8 @@ def fracture_run_variables(scene: Scene, lower_stl: str | os.PathLike[str],
     scene : a fracture scene with particles (``packing.material`` or the particles'
         material, and ``domain.wall_material``).
     lower_stl, upper_stl : the wall meshes written by :meth:`FractureGeometry.write_stl`.
-    min_diameter_m : smallest particle diameter [m] (sets the neighbour skin, d / 4).
+    min_diameter_m : smallest particle diameter [m] (sets the neighbour skin,
+        :func:`coupling.scene.neighbor_skin_m`).
 
     Returns
     -------
@@ -232,6 +233,7 @@ def fracture_run_variables(scene: Scene, lower_stl: str | os.PathLike[str],
         "restitution": mat.restitution, "friction": mat.friction,
         "wall_youngs_modulus_pa": wall.youngs_modulus_pa,
         "wall_poisson_ratio": wall.poisson_ratio,
-        "timestep_s": scene.derived.dem_dt_s, "skin_m": 0.25 * float(min_diameter_m),
+        "timestep_s": scene.derived.dem_dt_s,
+        "skin_m": neighbor_skin_m(float(min_diameter_m), scene.derived),
         "gravity_m_s2": 0.0,
     }

@@ -1236,6 +1236,41 @@ def _check_rayleigh(p: _Problems, s: Scene, dem_dt: float, fraction: float) -> N
               f"{fraction:g}; use more substeps (or a smaller dt_s)")
 
 
+#: DEM steps between neighbour-list rebuilds that :func:`neighbor_skin_m` sizes the skin
+#: for at the scene's estimated particle speed.
+SKIN_REBUILD_STEPS = 100
+#: Bounds of the neighbour skin, as fractions of the smallest particle diameter.
+SKIN_MIN_FRACTION = 0.05
+SKIN_MAX_FRACTION = 0.25
+
+
+def neighbor_skin_m(min_diameter_m: float, derived: Derived) -> float:
+    """LIGGGHTS neighbour skin [m] for a scene's DEM (``neighbor <skin> bin``).
+
+    The skin sets only how often LIGGGHTS rebuilds its neighbour lists, not which contacts
+    it finds: the decks use ``neigh_modify delay 0`` (check every step, rebuild as soon as
+    a particle has moved ``skin / 2``), so no contact is missed at any skin.  A larger
+    skin makes each step walk longer particle and mesh-triangle lists; a smaller one makes
+    rebuilds more frequent.  The skin is sized so that, at the estimated particle speed
+    :attr:`Derived.particle_speed_estimate_m_s`, a rebuild falls due every
+    :data:`SKIN_REBUILD_STEPS` DEM steps: ``2 v dt_DEM SKIN_REBUILD_STEPS``, kept within
+    [:data:`SKIN_MIN_FRACTION`, :data:`SKIN_MAX_FRACTION`] of the smallest diameter
+    (``SKIN_MAX_FRACTION d`` without a finite positive estimate).
+
+    Measured on the bundled ``fracture_35`` scene (301 spheres of d = 0.1 mm between two
+    STL walls, 2-core machine; ``run 4 pre no post no``, medians of six runs of 50, no
+    rebuild in 2000 steps at d / 20): d / 4 0.79 ms, d / 8 0.58 ms, d / 10 0.53 ms,
+    d / 20 0.44 ms per 4 DEM steps; almost all of the difference is the mesh walls.
+    """
+    d = float(min_diameter_m)
+    high = SKIN_MAX_FRACTION * d
+    speed = derived.particle_speed_estimate_m_s
+    dt = derived.dem_dt_s
+    if dt is None or not (math.isfinite(speed) and speed > 0.0):
+        return high
+    return min(high, max(SKIN_MIN_FRACTION * d, 2.0 * speed * dt * SKIN_REBUILD_STEPS))
+
+
 def _speed_estimate(s: Scene) -> float:
     """Largest estimated particle speed [m/s] under the applied electric field.
 

@@ -396,3 +396,37 @@ def test_cli_table_and_options():
         parser.parse_args(["--bogus"])
     table = dv._table([dv._case("x", 1.0, 1.0, 0.1), dv._case("y", 2.0, 1.0, 0.1)])
     assert "yes" in table.splitlines()[2] and table.splitlines()[3].endswith("NO")
+
+
+def test_neighbor_skin_changes_no_contact(tmp_path):
+    # coupling.scene.neighbor_skin_m picks the skin for speed only: with `neigh_modify
+    # delay 0` LIGGGHTS rebuilds as soon as a particle has moved skin / 2, so the skin
+    # must not change a trajectory.  27 spheres with random velocities between two STL
+    # plates collide with each other and the plates for 4000 steps (moving ~2 mm, up to
+    # 100 rebuilds at the smallest skin); the states must agree bitwise.
+    dv.write_square_stl(tmp_path / "lower.stl", 0.002, 0.0005, 0.0095, "lower")
+    dv.write_square_stl(tmp_path / "upper.stl", 0.008, 0.0005, 0.0095, "upper")
+    v0 = np.random.default_rng(3).uniform(-0.5, 0.5, (27, 3))
+    states = []
+    for skin in (5e-4, 1e-4, 2e-5):  # d / 2.8, d / 14, d / 70 for d = 1.4 mm
+        with Liggghts() as dem:
+            dem.file(dv.MESH_DECK, {"lower_stl": tmp_path / "lower.stl",
+                                    "upper_stl": tmp_path / "upper.stl",
+                                    "restitution": 0.5, "timestep_s": 1.0e-6,
+                                    "skin_m": skin})
+            g = (0.003, 0.005, 0.007)
+            for k, (x, y, z) in enumerate((x, y, z) for x in g for y in g
+                                          for z in (0.0035, 0.005, 0.0065)):
+                dem.add_sphere(x, y, z, 1.4e-3, 2500.0)
+                dem.set_velocity(k + 1, v0[k])
+            dem.declare_walls(mesh=["lower", "upper"], chunk_steps=100)
+            wall_hits = 0
+            for _ in range(40):
+                dem.run(100, walls="mean")
+                wall_hits += any(np.any(dem.wall_force_mean(w)) for w in dem.walls)
+            states.append((dem.positions_by_id(), dem.velocities_by_id(), dem.omega_by_id()))
+    assert wall_hits > 0  # the plates were hit
+    assert np.abs(states[0][1] - v0).max() > 0.1  # and the spheres collided
+    for other in states[1:]:
+        for a, b in zip(states[0], other, strict=True):
+            np.testing.assert_array_equal(a, b)
