@@ -36,7 +36,13 @@ from typing import Any, Self
 
 import numpy as np
 
-from coupling.scene import BoxDomain, FractureDomain, Scene, neighbor_skin_m
+from coupling.scene import (
+    BoxDomain,
+    FractureDomain,
+    Scene,
+    neighbor_skin_m,
+    particle_speed_estimate,
+)
 
 #: Part names used in the run summary and the coupled benchmark.
 PARTS = ("lbm", "imb_map", "imb_force", "em", "dem", "output", "health")
@@ -254,17 +260,16 @@ class CoupledSimulation:
         wall = s.materials[s.domain.wall_material]
         self.out_dir.mkdir(parents=True, exist_ok=True)
         dem = Liggghts(log_path=self.out_dir / "liggghts.log")
-        dmin = float(p.diameters_m.min())
+        skin = self._neighbor_skin_m()
         variables = {
             "youngs_modulus_pa": mat.youngs_modulus_pa, "poisson_ratio": mat.poisson_ratio,
             "restitution": mat.restitution, "friction": mat.friction,
             "wall_youngs_modulus_pa": wall.youngs_modulus_pa,
             "wall_poisson_ratio": wall.poisson_ratio,
-            "timestep_s": s.derived.dem_dt_s, "skin_m": neighbor_skin_m(dmin, s.derived),
-            "gravity_m_s2": 0.0,
+            "timestep_s": s.derived.dem_dt_s, "skin_m": skin, "gravity_m_s2": 0.0,
         }
         if isinstance(s.domain, FractureDomain):
-            self._build_fracture_dem(dem, dmin)
+            self._build_fracture_dem(dem, skin)
             self.dem = dem
             return
         if isinstance(s.domain, BoxDomain):
@@ -284,7 +289,18 @@ class CoupledSimulation:
                 dem.set_velocity(i + 1, p.velocities_m_s[i])
         self.dem = dem
 
-    def _build_fracture_dem(self, dem: Any, dmin: float) -> None:
+    def _neighbor_skin_m(self) -> float:
+        """LIGGGHTS neighbour skin [m] (:func:`coupling.scene.neighbor_skin_m`) from the
+        speed estimate of the particles actually loaded (a packing read from a state file
+        is known only here)."""
+        p = self.particles
+        speeds = np.sqrt((p.velocities_m_s ** 2).sum(axis=1))
+        speed = particle_speed_estimate(self.scene, zip(
+            p.diameters_m.tolist(), p.densities_kg_m3.tolist(), p.charges_c.tolist(),
+            speeds.tolist(), strict=True))
+        return neighbor_skin_m(float(p.diameters_m.min()), speed, self.scene.derived.dem_dt_s)
+
+    def _build_fracture_dem(self, dem: Any, skin_m: float) -> None:
         """DEM of a fracture scene: ``fracture_run.in`` with the walls' STL meshes written
         into the run folder, mesh walls ``lower``/``upper``, the particles inserted."""
         from coupling.fracture_scene import fracture_run_variables
@@ -293,7 +309,7 @@ class CoupledSimulation:
         geometry = self.scene.domain.geometry
         lower, upper = geometry.write_stl(self.out_dir)
         dem.file(deck_path("fracture_run.in"),
-                 fracture_run_variables(self.scene, lower, upper, dmin))
+                 fracture_run_variables(self.scene, lower, upper, skin_m))
         dem.declare_walls(mesh=("lower", "upper"))
         p = self.particles
         # Liggghts.add_sphere requires the whole sphere inside the box on every axis; in

@@ -36,7 +36,7 @@ from coupling.fracture import (
     load_packed_state,
     pack_fracture,
 )
-from coupling.scene import FractureDomain, Scene, neighbor_skin_m
+from coupling.scene import FractureDomain, Scene
 
 __all__ = [
     "PACK_CACHE_NAME",
@@ -193,7 +193,7 @@ def packed_state_for_scene(scene: Scene, *, base_dir: str | os.PathLike[str] | N
 
 def fracture_run_variables(scene: Scene, lower_stl: str | os.PathLike[str],
                            upper_stl: str | os.PathLike[str],
-                           min_diameter_m: float) -> dict[str, float | str]:
+                           skin_m: float) -> dict[str, float | str]:
     """Variables of ``liggghts_inputs/fracture_run.in`` for a fracture scene.
 
     Parameters
@@ -201,7 +201,7 @@ def fracture_run_variables(scene: Scene, lower_stl: str | os.PathLike[str],
     scene : a fracture scene with particles (``packing.material`` or the particles'
         material, and ``domain.wall_material``).
     lower_stl, upper_stl : the wall meshes written by :meth:`FractureGeometry.write_stl`.
-    min_diameter_m : smallest particle diameter [m] (sets the neighbour skin,
+    skin_m : LIGGGHTS neighbour skin [m] (the driver's choice,
         :func:`coupling.scene.neighbor_skin_m`).
 
     Returns
@@ -234,6 +234,6 @@ def fracture_run_variables(scene: Scene, lower_stl: str | os.PathLike[str],
         "wall_youngs_modulus_pa": wall.youngs_modulus_pa,
         "wall_poisson_ratio": wall.poisson_ratio,
         "timestep_s": scene.derived.dem_dt_s,
-        "skin_m": neighbor_skin_m(float(min_diameter_m), scene.derived),
+        "skin_m": float(skin_m),
         "gravity_m_s2": 0.0,
     }

@@ -1244,7 +1244,8 @@ SKIN_MIN_FRACTION = 0.05
 SKIN_MAX_FRACTION = 0.25
 
 
-def neighbor_skin_m(min_diameter_m: float, derived: Derived) -> float:
+def neighbor_skin_m(min_diameter_m: float, speed_m_s: float, dem_dt_s: float | None
+                    ) -> float:
     """LIGGGHTS neighbour skin [m] for a scene's DEM (``neighbor <skin> bin``).
 
     The skin sets only how often LIGGGHTS rebuilds its neighbour lists, not which contacts
@@ -1252,7 +1253,7 @@ def neighbor_skin_m(min_diameter_m: float, derived: Derived) -> float:
     a particle has moved ``skin / 2``), so no contact is missed at any skin.  A larger
     skin makes each step walk longer particle and mesh-triangle lists; a smaller one makes
     rebuilds more frequent.  The skin is sized so that, at the estimated particle speed
-    :attr:`Derived.particle_speed_estimate_m_s`, a rebuild falls due every
+    ``speed_m_s`` (:func:`particle_speed_estimate`), a rebuild falls due every
     :data:`SKIN_REBUILD_STEPS` DEM steps: ``2 v dt_DEM SKIN_REBUILD_STEPS``, kept within
     [:data:`SKIN_MIN_FRACTION`, :data:`SKIN_MAX_FRACTION`] of the smallest diameter
     (``SKIN_MAX_FRACTION d`` without a finite positive estimate).
@@ -1264,15 +1265,27 @@ def neighbor_skin_m(min_diameter_m: float, derived: Derived) -> float:
     """
     d = float(min_diameter_m)
     high = SKIN_MAX_FRACTION * d
-    speed = derived.particle_speed_estimate_m_s
-    dt = derived.dem_dt_s
-    if dt is None or not (math.isfinite(speed) and speed > 0.0):
+    if dem_dt_s is None or not (math.isfinite(speed_m_s) and speed_m_s > 0.0):
         return high
-    return min(high, max(SKIN_MIN_FRACTION * d, 2.0 * speed * dt * SKIN_REBUILD_STEPS))
+    return min(high, max(SKIN_MIN_FRACTION * d, 2.0 * speed_m_s * dem_dt_s * SKIN_REBUILD_STEPS))
 
 
 def _speed_estimate(s: Scene) -> float:
+    """:func:`particle_speed_estimate` of the particles the scene file itself describes
+    (``[[particles]]`` and a ``[packing]`` with ``diameter_m``; a packing read from
+    ``state_path`` is not known before the driver loads it)."""
+    bodies = [(pt.diameter_m, pt.density_kg_m3, pt.charge_c, math.hypot(*pt.velocity_m_s))
+              for pt in s.particles]
+    if s.packing is not None and s.packing.diameter_m is not None:
+        bodies.append((s.packing.diameter_m, s.packing.density_kg_m3, s.packing.charge_c, 0.0))
+    return particle_speed_estimate(s, bodies)
+
+
+def particle_speed_estimate(s: Scene, bodies: Iterable[tuple[float, float, float, float]]
+                            ) -> float:
     """Largest estimated particle speed [m/s] under the applied electric field.
+
+    ``bodies`` are ``(diameter_m, density_kg_m3, charge_c, initial_speed_m_s)`` tuples.
 
     With a fluid: the periodic steady state of a free sphere driven by q E0 sin(w t),
     |U| = q E0 / sqrt(R^2 + w^2 M^2) (validation.md section 2, Landau & Lifshitz
@@ -1281,10 +1294,6 @@ def _speed_estimate(s: Scene) -> float:
     transient can exceed the steady amplitude (up to about twice, inertia-dominated),
     which the run-time Mach guard catches.
     """
-    bodies = [(pt.diameter_m, pt.density_kg_m3, pt.charge_c, math.hypot(*pt.velocity_m_s))
-              for pt in s.particles]
-    if s.packing is not None and s.packing.diameter_m is not None:
-        bodies.append((s.packing.diameter_m, s.packing.density_kg_m3, s.packing.charge_c, 0.0))
     e0 = math.hypot(*s.electric.amplitude_n_c) if s.electric is not None else 0.0
     freq = s.electric.frequency_hz if s.electric is not None else 0.0
     omega = 2.0 * math.pi * freq

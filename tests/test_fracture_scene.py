@@ -19,7 +19,13 @@ from coupling.fracture import (
     solid_mask,
 )
 from coupling.output import open_results
-from coupling.scene import SceneError, bundled_scene, bundled_scene_text, scene_from_dict
+from coupling.scene import (
+    SceneError,
+    bundled_scene,
+    bundled_scene_text,
+    neighbor_skin_m,
+    scene_from_dict,
+)
 
 DT_DEM = 6.666666666666667e-8  # the bundled scenes' DEM step (0.15 Rayleigh times)
 
@@ -195,6 +201,11 @@ def test_packed_state_is_cached_and_reused(tmp_path, monkeypatch):
     scene = scene_from_dict(dem_only_dict())
     with CoupledSimulation(scene, tmp_path, progress=False) as sim:
         assert sim.particles.n == 86
+        skin = sim._neighbor_skin_m()
+    # the skin follows the scene's speed estimate (coupling.scene.neighbor_skin_m)
+    d0 = scene.packing.diameter_m
+    assert skin == neighbor_skin_m(d0, scene.derived.particle_speed_estimate_m_s,
+                                   scene.derived.dem_dt_s)
     cache = tmp_path / fs.PACK_CACHE_NAME
     state = load_packed_state(cache)
     assert state.geometry == scene.domain.geometry and state.n_particles == 86
@@ -215,8 +226,12 @@ def test_packed_state_is_cached_and_reused(tmp_path, monkeypatch):
     d["packing"] = {k: v for k, v in d["packing"].items()
                     if k not in ("solid_fraction", "diameter_m")}
     d["packing"]["state_path"] = str(cache)
-    with CoupledSimulation(scene_from_dict(d), tmp_path / "b", progress=False) as sim:
+    loaded = scene_from_dict(d)
+    assert loaded.derived.particle_speed_estimate_m_s == 0.0  # particles unknown here
+    with CoupledSimulation(loaded, tmp_path / "b", progress=False) as sim:
         assert np.array_equal(sim.particles.positions_m, state.positions_m)
+        # ... but the driver sizes the skin from the loaded ones, as for the packing
+        assert sim._neighbor_skin_m() == skin
 
 
 def test_dem_only_fracture_run_writes_wall_forces(tmp_path):

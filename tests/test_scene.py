@@ -449,13 +449,13 @@ def test_direct_dataclass_errors():
 def test_neighbor_skin_follows_the_speed_estimate():
     # fracture_35: 0.0996 m/s, dt_DEM 6.25e-8 s -> 2 v dt 100 = 1.25 um, below the floor
     # d / 20 = 5 um of the d = 0.1 mm spheres.
-    s = sc.bundled_scene("fracture_35")
-    assert sc.neighbor_skin_m(1e-4, s.derived) == pytest.approx(0.05 * 1e-4, rel=1e-15)
-    d = s.derived
-    mid = dataclasses.replace(d, particle_speed_estimate_m_s=1.0)  # 2 * 1 * 6.25e-8 * 100
-    assert sc.neighbor_skin_m(1e-4, mid) == pytest.approx(1.25e-5, rel=1e-12)
-    fast = dataclasses.replace(d, particle_speed_estimate_m_s=1e3)
-    assert sc.neighbor_skin_m(1e-4, fast) == pytest.approx(0.25e-4, rel=1e-15)
+    d = sc.bundled_scene("fracture_35").derived
+    speed, dt = d.particle_speed_estimate_m_s, d.dem_dt_s
+    assert speed == pytest.approx(0.0996, rel=1e-3) and dt == 6.25e-8
+    assert sc.neighbor_skin_m(1e-4, speed, dt) == pytest.approx(0.05 * 1e-4, rel=1e-15)
+    # 2 * 1 m/s * 6.25e-8 s * 100 = 12.5 um, between the bounds
+    assert sc.neighbor_skin_m(1e-4, 1.0, dt) == pytest.approx(1.25e-5, rel=1e-12)
+    assert sc.neighbor_skin_m(1e-4, 1e3, dt) == pytest.approx(0.25e-4, rel=1e-15)
     for speed in (0.0, math.inf):  # no usable estimate: the largest skin
-        nothing = dataclasses.replace(d, particle_speed_estimate_m_s=speed)
-        assert sc.neighbor_skin_m(1e-4, nothing) == pytest.approx(0.25e-4, rel=1e-15)
+        assert sc.neighbor_skin_m(1e-4, speed, dt) == pytest.approx(0.25e-4, rel=1e-15)
+    assert sc.neighbor_skin_m(1e-4, 1.0, None) == pytest.approx(0.25e-4, rel=1e-15)
