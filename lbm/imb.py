@@ -642,7 +642,10 @@ def node_solid_velocity(node_owner, row_cov, positions, velocities, omegas, px, 
     and the particle state is a small table that stays in cache.  Looping over each
     particle's entries instead, with its state in registers and the stores scattered
     over the grid, took 19.5 against 7.0 ms at 128^3 with 35 % coverage (1.3 M entries)
-    and 1.17 against 0.58 ms at 64^3 (results bit-identical).  Shared nodes follow, over
+    and 1.17 against 0.58 ms at 64^3 (results bit-identical).  The row loop has no branch
+    (the particle table is read at index 0 for nodes without a single owner, and 0 is
+    stored there): 0.84 -> 0.76 ms on the fracture_35 lattice and 5.0 -> 4.6 ms at 128^3,
+    35 % (same-process A/B, covered nodes bit-identical).  Shared nodes follow, over
     ``cov_shared`` (at a shared node ``entry_b`` may be the clipped ``B_d / sum``: the
     weighted mean does not depend on a common factor).
 
@@ -658,25 +661,27 @@ def node_solid_velocity(node_owner, row_cov, positions, velocities, omegas, px, 
     entry_b : (offsets[-1],) float64, B_d from :func:`node_weights`.
     entry_ijk : (3, offsets[-1]) int32, node coordinates (:func:`entry_coordinates`).
     entry_node : (offsets[-1],) int64, flat node of each entry.
-    node_us : (3, nz, ny, nx) float64, output at covered nodes (others untouched).
+    node_us : (3, nz, ny, nx) float64, output at covered nodes; 0 at the other nodes
+        of covered rows (where B = 0, so the step does not use it), others untouched.
     """
     nz, ny, nx = node_owner.shape
     for k in prange(nz):
         for j in range(ny):
             if row_cov[k, j] == 0:
                 continue
-            for i in range(nx):
+            for i in range(nx):  # branch-free: every node of the row is stored
                 p = node_owner[k, j, i]
-                if p >= 0:
-                    rx = _min_image(i + 0.5 - positions[p, 0], nx, px)
-                    ry = _min_image(j + 0.5 - positions[p, 1], ny, py)
-                    rz = _min_image(k + 0.5 - positions[p, 2], nz, pz)
-                    node_us[0, k, j, i] = (velocities[p, 0] + omegas[p, 1] * rz
-                                           - omegas[p, 2] * ry)
-                    node_us[1, k, j, i] = (velocities[p, 1] + omegas[p, 2] * rx
-                                           - omegas[p, 0] * rz)
-                    node_us[2, k, j, i] = (velocities[p, 2] + omegas[p, 0] * ry
-                                           - omegas[p, 1] * rx)
+                on = p >= 0
+                q = p if on else 0
+                rx = _min_image(i + 0.5 - positions[q, 0], nx, px)
+                ry = _min_image(j + 0.5 - positions[q, 1], ny, py)
+                rz = _min_image(k + 0.5 - positions[q, 2], nz, pz)
+                ux = velocities[q, 0] + omegas[q, 1] * rz - omegas[q, 2] * ry
+                uy = velocities[q, 1] + omegas[q, 2] * rx - omegas[q, 0] * rz
+                uz = velocities[q, 2] + omegas[q, 0] * ry - omegas[q, 1] * rx
+                node_us[0, k, j, i] = ux if on else 0.0
+                node_us[1, k, j, i] = uy if on else 0.0
+                node_us[2, k, j, i] = uz if on else 0.0
     flat = node_us.reshape(3, nz * ny * nx)
     for w in prange(n_shared):
         c = cov_shared[w]
