@@ -89,6 +89,16 @@ UNCOVERED_NODE = -1
 #: the motion of the oscillating-sphere validation (|X| = 0.05 a at a/dx = 3), so the
 #: default stays 0 (exact) and callers whose particles travel opt in.
 SUGGESTED_REMAP_TOLERANCE: float = 0.05
+#: When a re-map is due (some centre moved more than ``remap_tolerance``), every particle
+#: that moved more than this fraction of the tolerance is re-mapped in the same pass: a
+#: pass rebuilds the covered-node tables over all entries (:func:`build_covered`,
+#: :func:`node_weights`), 5.0 ms for one particle on the fracture_35 lattice (301 spheres,
+#: 119 k entries) against 0.07 ms for the footprint itself.  Measured there with centres
+#: moving 0.0012-0.002 dx per step at tolerance 0.05 dx (IMB update + step, mean of 250
+#: steps, two runs): fraction 1 (each particle alone as it crosses) 7.9 / 8.2 ms per step
+#: with 0.41 passes per step; 0.5: 6.3 / 6.7 ms, 0.05 passes; 0.25: 6.6 / 6.7 ms.  No
+#: footprint lags by more than the tolerance either way; with tolerance 0 it changes nothing.
+REMAP_BATCH_FRACTION: float = 0.5
 #: Population dtypes the IMB step accepts (those of :class:`lbm.solver.LBMSolver`).
 DTYPES: tuple[np.dtype, ...] = SOLVER_DTYPES
 
@@ -1513,7 +1523,9 @@ class IMBCoupling:
     subcells : sub-points per cell edge for ``"subcell"`` (>= 1).
     remap_tolerance : a particle whose centre moved less than this (lattice units,
         minimum image) since it was last mapped keeps its footprint (its velocity and
-        the lever arms of its rotation are still updated every step); default 0
+        the lever arms of its rotation are still updated every step); once one moved
+        more, all that moved more than :data:`REMAP_BATCH_FRACTION` of it are re-mapped
+        together; default 0
         (re-map every moved particle every step); :data:`SUGGESTED_REMAP_TOLERANCE`
         = 0.05 dx for travelling particles (its measured force error is stated there).
     solid : (nz, ny, nx) bool/uint8 voxel wall mask or None: nonzero nodes are
@@ -1681,8 +1693,9 @@ class IMBCoupling:
     def update_particles(self, positions, velocities, omegas) -> int:
         """New centres and velocities (lattice units, same order as :meth:`set_particles`).
 
-        Re-maps only the particles whose centre moved more than ``remap_tolerance`` since
-        they were last mapped; returns how many were re-mapped.
+        Once some centre has moved more than ``remap_tolerance`` since it was last mapped,
+        re-maps every particle that moved more than :data:`REMAP_BATCH_FRACTION` of it
+        (the others keep their footprints); returns how many were re-mapped.
         """
         n = self.ids.size
         positions = self._wrap(_as_vectors("positions", positions, n))
@@ -1693,12 +1706,13 @@ class IMBCoupling:
         for d, size in enumerate(self.shape[::-1]):
             if self.periodic[d]:
                 delta[:, d] -= size * np.floor(delta[:, d] / size + 0.5)
-        moved = np.flatnonzero(np.sqrt((delta * delta).sum(axis=1)) > self.remap_tolerance)
-        if moved.size:
+        dist = np.sqrt((delta * delta).sum(axis=1))
+        if n and dist.max() > self.remap_tolerance:
+            moved = np.flatnonzero(dist > REMAP_BATCH_FRACTION * self.remap_tolerance)
             self._remap(moved.astype(np.int64))
-        else:
-            self._update_state(velocities_only=True)
-        return int(moved.size)
+            return int(moved.size)
+        self._update_state(velocities_only=True)
+        return 0
 
     def _wrap(self, positions: np.ndarray) -> np.ndarray:
         out = positions.copy()

@@ -220,6 +220,26 @@ def test_remap_only_moved_particles():
     assert cp.update_particles(edge + [[0.002, 0, 0], [0, 0, 0]], zeros, zeros) == 0
 
 
+def test_remap_batches_the_particles_that_moved_most():
+    # A re-map pass is due once one centre moved more than the tolerance (0.05); it then
+    # takes every particle that moved more than REMAP_BATCH_FRACTION of it (0.025) too.
+    assert imb.REMAP_BATCH_FRACTION == 0.5
+    cp = imb.IMBCoupling((12, 12, 24), 0.8, remap_tolerance=0.05)
+    pos = np.array([[4.0, 4.0, 4.0], [10.0, 8.0, 8.0], [16.0, 4.0, 8.0], [21.0, 8.0, 4.0]])
+    cp.set_particles(pos, [2.0, 2.0, 2.0, 2.0])
+    zeros = np.zeros((4, 3))
+    moves = np.array([[0.04, 0, 0], [0, 0.03, 0], [0, 0, 0.02], [0, 0, 0]])
+    assert cp.update_particles(pos + moves, zeros, zeros) == 0  # none beyond 0.05 yet
+    moves[0, 0] = 0.06
+    new = pos + moves
+    assert cp.update_particles(new, zeros, zeros) == 2  # 0.06 and 0.03; 0.02 and 0 stay
+    np.testing.assert_array_equal(cp._mapped[:2], new[:2])
+    np.testing.assert_array_equal(cp._mapped[2:], pos[2:])
+    fresh = imb.IMBCoupling((12, 12, 24), 0.8)
+    fresh.set_particles(np.vstack([new[:2], pos[2:]]), [2.0, 2.0, 2.0, 2.0])
+    np.testing.assert_array_equal(cp.solid_fraction_field(), fresh.solid_fraction_field())
+
+
 def test_rotation_enters_solid_velocity():
     cp = imb.IMBCoupling((12, 12, 12), 0.8)
     cp.set_particles([[6.0, 6.0, 6.0]], [3.0], omegas=[[0.0, 0.0, 0.01]])
