@@ -249,6 +249,9 @@ class CoupledSimulation:
             self._build_em()
         if self.particles.n:
             self.active_parts.append("walls")
+        # allocate (and fault in) the last-good-state buffer now, not in the first timed
+        # step of run(): its page faults varied by ~40 ms between runs of fracture_35
+        self._remember_good()
 
     def _build_dem(self) -> None:
         from coupling.liggghts import BOX_WALLS, Liggghts
@@ -691,7 +694,9 @@ class CoupledSimulation:
         error: SimulationError | None = None
         t_start = time.perf_counter()
         try:
+            t0 = time.perf_counter()
             self._remember_good()
+            self.timings["health"] += time.perf_counter() - t0
             while self.step < self.n_steps:
                 t_now = self.step * self.step_dt_s
                 if self.fluid is not None:
@@ -710,10 +715,11 @@ class CoupledSimulation:
                 if self.step % self.health_interval == 0 or self.step == self.n_steps:
                     t0 = time.perf_counter()
                     reason = self._health()
+                    if reason is None:
+                        self._remember_good()
                     self.timings["health"] += time.perf_counter() - t0
                     if reason is not None:
                         raise self._stop(reason, h5)
-                    self._remember_good()
                 self._record(h5, vtk, walls)
                 if bar is not None:
                     bar.update(1)

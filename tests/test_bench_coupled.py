@@ -67,12 +67,13 @@ def test_plain_lbm_reference_has_the_rock_mask(monkeypatch):
 
 @pytest.mark.slow
 def test_bench_fracture_35_runs(tmp_path):
-    """The bench's own run length (20 and 60 coupled steps) of every variant: per-part
-    costs and both target ratios present."""
+    """The bench's own run length (20 and 60 coupled steps) and repeats (3, medians) of
+    every variant: per-part costs and both target ratios present."""
     # with runs of 2 / 6 and 6 / 18 steps the one-off costs that the difference of the two
     # runs cancels varied by more than the ~0.2 ms per step orchestration, whose share
-    # then came out negative (-0.14, -0.08)
-    r = bench_coupled.bench_scene("fracture_35", steps=20, repeats=1, work=tmp_path)
+    # then came out negative (-0.14, -0.08); with 20 / 60 steps but a single repeat a
+    # 26 ms hiccup in one short run did the same (-0.11), hence the bench's median of 3
+    r = bench_coupled.bench_scene("fracture_35", steps=20, repeats=3, work=tmp_path)
     full = r["variants"]["full"]
     assert {"lbm", "imb_map", "dem", "orchestration"} <= set(full["parts_ms_per_step"])
     assert r["particles"] == 301 and r["nodes_xyz"] == [80, 80, 46]
