@@ -448,7 +448,9 @@ def test_direct_dataclass_errors():
 
 def test_neighbor_skin_follows_the_speed_estimate():
     # fracture_35: 0.0996 m/s, dt_DEM 6.25e-8 s -> 2 v dt 100 = 1.25 um, below the floor
-    # d / 20 = 5 um of the d = 0.1 mm spheres.
+    # d / 20 = 5 um of the d = 0.1 mm spheres.  Tolerances: the skins are one or three
+    # float products (rel 1e-15 / 1e-12 is round-off only); the speed estimate is quoted
+    # to three digits in fracture_35.toml (0.0996 m/s), hence rel 1e-3.
     d = sc.bundled_scene("fracture_35").derived
     speed, dt = d.particle_speed_estimate_m_s, d.dem_dt_s
     assert speed == pytest.approx(0.0996, rel=1e-3) and dt == 6.25e-8
