@@ -348,6 +348,9 @@ def run_bench(scenes: list[str], steps: int, repeats: int) -> dict[str, Any]:
                 key=lambda kv: -kv[1])[:3]),
         }
     out["machine"]["load_average_1min_end"] = os.getloadavg()[0]
+    from lbm.threadlayer import current_layer
+
+    out["machine"]["threading_layer"] = current_layer()  # chosen at the first kernel
     return out
 
 

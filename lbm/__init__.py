@@ -17,6 +17,9 @@ carries an SI unit suffix; :mod:`lbm.units` is the one place that converts.
 """
 
 from lbm import simd as _simd
+from lbm import threadlayer as _threadlayer
 
 # before any kernel module defines an @njit function (see lbm.simd)
 _simd.configure()
+# before any parallel kernel runs (see lbm.threadlayer)
+_threadlayer.configure()

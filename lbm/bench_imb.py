@@ -41,6 +41,7 @@ from lbm.equilibrium import equilibrium
 from lbm.imb import SUGGESTED_REMAP_TOLERANCE, IMBCoupling
 from lbm.simd import vector_width
 from lbm.solver import aligned_empty
+from lbm.threadlayer import current_layer
 
 DEFAULT_COUNTS: tuple[int, ...] = (1, 100, 1000, 5000)
 
@@ -244,6 +245,7 @@ def main(args: argparse.Namespace) -> int:
                           "operator": args.operator, "baseline": baseline,
                           "repeats": args.repeats, "statistic": "median",
                           "numba_threads": numba.get_num_threads(),
-                          "vector_width_bits": vector_width(), "rows": rows},
+                          "vector_width_bits": vector_width(),
+                          "threading_layer": current_layer(), "rows": rows},
                          indent=1))
     return 0

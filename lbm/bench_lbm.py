@@ -31,6 +31,7 @@ import numpy as np
 from lbm.kernels import copy15
 from lbm.simd import vector_width
 from lbm.solver import SCHEMES, LBMSolver, aligned_empty
+from lbm.threadlayer import current_layer
 
 _DTYPES = {"float64": np.float64, "float32": np.float32}
 
@@ -119,6 +120,7 @@ def run_benchmark(sizes: list[int], dtypes: list[str], schemes: list[str], repea
                     "fraction_of_bound": fraction,
                     "bytes_per_cell": solver.bytes_per_cell, "compile_s": compile_s,
                     "vector_width_bits": vector_width(),
+                    "threading_layer": current_layer(),
                 })
                 del solver, bufs, run_copy
     return records

@@ -353,15 +353,14 @@ def test_coulomb_dominated_guarded_default_interval(tmp_path):
 # ----------------------------------------------------------------------------- long runs
 
 
-@pytest.mark.parametrize("steps", [4000, pytest.param(20000, marks=pytest.mark.slow)])
-def test_long_run_mass_drift_with_moving_particle(steps):
-    """4k (20k: slow) steps of an 8^3 closed box with a sphere (a = 1.6 dx) oscillating along x,
-    re-mapped every step (IMB, NBB, Eq. 14-17): total fluid mass is conserved to float64
-    rounding.  Streaming, bounce-back and BGK conserve mass exactly, and the NBB solid
-    term sums to zero over q, so only rounding remains: measured |dm/m| ~ 1e-16 per step
-    (2e-12 after 20k); 1e-10 is 50x that and would catch any real leak (an O(eps u)
-    source is ~1e-5 per step)."""
-    n, tau = 8, 0.7
+def test_long_run_mass_drift_with_moving_particle():
+    """20k steps (50 periods) of an 8^3 closed box with a sphere (a = 1.6 dx) oscillating
+    along x, re-mapped every step (IMB, NBB, Eq. 14-17): total fluid mass is conserved to
+    float64 rounding.  Streaming, bounce-back and BGK conserve mass exactly, and the NBB
+    solid term sums to zero over q, so only rounding remains: measured |dm/m| ~ 1e-16 per
+    step (1.6e-12 after 20k, falling steadily); 1e-10 is 60x that and would catch any real
+    leak (an O(eps u) source is ~1e-5 per step)."""
+    n, tau, steps = 8, 0.7, 20000
     fl = LBMSolver((n, n, n), tau, periodic=False)
     imb = IMBCoupling((n, n, n), tau, periodic=(False, False, False), subcells=2)
     amp, period = 0.6, 400.0
