@@ -40,6 +40,8 @@ from coupling.scene import (
     BoxDomain,
     FractureDomain,
     Scene,
+    SceneError,
+    mach_problem,
     neighbor_skin_m,
     particle_speed_estimate,
 )
@@ -194,6 +196,7 @@ class CoupledSimulation:
         self.overwrite = bool(overwrite)
         self._check_supported()  # before packing: refuse unsupported scenes before any work
         self.particles = scene_particles(scene, self.base_dir, self.out_dir)
+        self._check_loaded_mach()
         d = scene.derived
         self.n_steps = d.n_steps
         self.step_dt_s = d.step_dt_s
@@ -229,6 +232,21 @@ class CoupledSimulation:
             problems.append(f"domain: unknown domain type {type(s.domain).__name__}")
         if problems:
             raise ValueError("scene not supported: " + "; ".join(problems))
+
+    def _check_loaded_mach(self) -> None:
+        """The scene's Mach pre-flight (``lattice.mach_limit``) for the particles actually
+        loaded, before anything is built: a packing read from ``packing.state_path`` has
+        no diameter in the scene file, so the scene could not estimate its speed."""
+        s = self.scene
+        dt = s.derived.lbm_dt_s
+        if not (s.fluid.enabled and s.lattice is not None and dt is not None
+                and self.particles.n):
+            return
+        speed = self._loaded_speed_estimate()
+        mach = speed * dt / s.lattice.dx_m * math.sqrt(3.0)
+        problem = mach_problem(speed, mach, s.lattice.mach_limit)
+        if problem is not None:
+            raise SceneError([("lattice.mach_limit", problem + " (particles as loaded)")])
 
     # ------------------------------------------------------------------ build
     def build(self) -> None:
@@ -292,16 +310,20 @@ class CoupledSimulation:
                 dem.set_velocity(i + 1, p.velocities_m_s[i])
         self.dem = dem
 
-    def _neighbor_skin_m(self) -> float:
-        """LIGGGHTS neighbour skin [m] (:func:`coupling.scene.neighbor_skin_m`) from the
-        speed estimate of the particles actually loaded (a packing read from a state file
-        is known only here)."""
+    def _loaded_speed_estimate(self) -> float:
+        """:func:`coupling.scene.particle_speed_estimate` [m/s] of the particles actually
+        loaded (a packing read from a state file is known only here)."""
         p = self.particles
         speeds = np.sqrt((p.velocities_m_s ** 2).sum(axis=1))
-        speed = particle_speed_estimate(self.scene, zip(
+        return particle_speed_estimate(self.scene, zip(
             p.diameters_m.tolist(), p.densities_kg_m3.tolist(), p.charges_c.tolist(),
             speeds.tolist(), strict=True))
-        return neighbor_skin_m(float(p.diameters_m.min()), speed, self.scene.derived.dem_dt_s)
+
+    def _neighbor_skin_m(self) -> float:
+        """LIGGGHTS neighbour skin [m] (:func:`coupling.scene.neighbor_skin_m`) from the
+        speed estimate of the loaded particles."""
+        return neighbor_skin_m(float(self.particles.diameters_m.min()),
+                               self._loaded_speed_estimate(), self.scene.derived.dem_dt_s)
 
     def _build_fracture_dem(self, dem: Any, skin_m: float) -> None:
         """DEM of a fracture scene: ``fracture_run.in`` with the walls' STL meshes written

@@ -1115,10 +1115,9 @@ def _check_scene(s: Scene, p: _Problems) -> Derived | None:
     mach = None
     if lat is not None and lbm_dt is not None:
         mach = speed * lbm_dt / lat.dx_m / _CS
-        if mach > lat.mach_limit:
-            p.add("lattice.mach_limit", f"the estimated particle speed {speed:.3g} m/s is a "
-                  f"lattice Mach number of {mach:.3g} > mach_limit = {lat.mach_limit:g}; "
-                  "use a smaller dt_s or tau, a larger dx_m, or a weaker forcing")
+        problem = mach_problem(speed, mach, lat.mach_limit)
+        if problem is not None:
+            p.add("lattice.mach_limit", problem)
 
     if p.items or duration is None or step_dt is None:
         return None
@@ -1268,6 +1267,16 @@ def neighbor_skin_m(min_diameter_m: float, speed_m_s: float, dem_dt_s: float | N
     if dem_dt_s is None or not (math.isfinite(speed_m_s) and speed_m_s > 0.0):
         return high
     return min(high, max(SKIN_MIN_FRACTION * d, 2.0 * speed_m_s * dem_dt_s * SKIN_REBUILD_STEPS))
+
+
+def mach_problem(speed_m_s: float, mach: float, mach_limit: float) -> str | None:
+    """The ``lattice.mach_limit`` refusal for an estimated particle speed [m/s] whose
+    lattice Mach number is ``mach``, or None when it is within ``mach_limit``."""
+    if not mach > mach_limit:
+        return None
+    return (f"the estimated particle speed {speed_m_s:.3g} m/s is a lattice Mach number of "
+            f"{mach:.3g} > mach_limit = {mach_limit:g}; use a smaller dt_s or tau, a "
+            "larger dx_m, or a weaker forcing")
 
 
 def _speed_estimate(s: Scene) -> float:

@@ -297,3 +297,27 @@ def test_fracture_mask_matches_lattice_frame():
     assert mask.shape == (nz, ny, nx)
     assert mask[0].all() and mask[-1].all()  # one solid layer at least, each side
     _ = copy.deepcopy(s.to_dict())
+
+
+def test_mach_preflight_uses_the_loaded_particles(tmp_path):
+    """A packing read from ``state_path`` has no diameter in the scene file, so the scene's
+    Mach estimate is 0; the driver repeats the check on the loaded particles before it
+    builds anything."""
+    d = fracture_dict()
+    geometry = scene_from_dict(copy.deepcopy(d)).domain.geometry
+    _fake_state(geometry).save(tmp_path / "one.npz")
+    d["packing"] = {k: v for k, v in d["packing"].items()
+                    if k not in ("solid_fraction", "diameter_m")}
+    d["packing"]["state_path"] = "one.npz"
+    ok = scene_from_dict(copy.deepcopy(d))
+    with CoupledSimulation(ok, tmp_path / "ok", base_dir=tmp_path, progress=False) as sim:
+        assert sim.particles.n == 1  # the scene's own charge passes
+    d["packing"]["charge_c"] = 1e-9  # 1e6 x the scene's: q E0 = 10 N on one 0.1 mm sphere
+    loud = scene_from_dict(d)
+    assert loud.derived.mach_estimate == 0.0  # the scene cannot see the particles
+    out = tmp_path / "loud"
+    with pytest.raises(SceneError) as info:
+        CoupledSimulation(loud, out, base_dir=tmp_path, progress=False)
+    (key, msg), = info.value.problems
+    assert key == "lattice.mach_limit" and "particles as loaded" in msg
+    assert not (out / "results.h5").exists()
