@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
-import pytest
 
 from coupling import bench_coupled
 from coupling.scene import scene_from_dict
@@ -65,7 +64,6 @@ def test_plain_lbm_reference_has_the_rock_mask(monkeypatch):
     assert fl.shape == (46, 80, 80) and np.array_equal(fl.solid, mask) and mask.any()
 
 
-@pytest.mark.slow
 def test_bench_fracture_35_runs(tmp_path):
     """The bench's own run length (20 and 60 coupled steps) and repeats (3, medians) of
     every variant: per-part costs and both target ratios present."""

@@ -380,7 +380,6 @@ def test_long_run_mass_drift_with_moving_particle():
     assert abs(fl.total_mass() / m0 - 1.0) < 1e-10
 
 
-@pytest.mark.slow
 def test_long_coupled_run_mass_drift(tmp_path):
     """2000 coupled steps (LBM + IMB + DEM + EM) of a 12^3 closed box with a driven sphere:
     relative fluid-mass change below 1e-10 (measured 1.8e-13; see above for the bound)."""

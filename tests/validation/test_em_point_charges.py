@@ -99,7 +99,6 @@ def test_cli_json_reports_every_case(monkeypatch, capsys):
     assert "FAIL" in capsys.readouterr().out
 
 
-@pytest.mark.slow
 def test_cli_runs_the_real_cases(capsys):
     assert main(["validate", "em", "--json"]) == 0
     results = json.loads(capsys.readouterr().out)

@@ -33,11 +33,7 @@ def test_drag_converges_with_resolution_dense_array(weighting):
         assert abs(r["force_balance"]) < 1e-4
 
 
-@pytest.mark.parametrize("weighting", [
-    "epsilon",
-    # tau = 0.6 makes this one ~10x slower to reach steady state
-    pytest.param("noble_torczynski", marks=pytest.mark.slow),
-])
+@pytest.mark.parametrize("weighting", WEIGHTINGS)
 def test_drag_independent_of_position_in_cell(weighting):
     """Sub-grid smoothness: K of an a/dx = 4 sphere (phi = 0.064) moved within its cell."""
     offsets = [(0.0, 0.0, 0.0), (0.5, 0.5, 0.5), (0.25, 0.0, 0.0), (0.3, 0.7, 0.15)]

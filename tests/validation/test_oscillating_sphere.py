@@ -101,7 +101,6 @@ def test_amplitude_at_moderate_resolution():
     assert res.max_mach < 0.1
 
 
-@pytest.mark.slow
 def test_amplitude_within_5_percent_and_trend():
     """a/dx = 3 and 4 (L = 6a): within 5 % of Landau & Lifshitz; phase approaches the reference."""
     results = [run_oscillating_sphere(OscillatingSphereCase.at_acoustic_ratio(a, 0.1, **_BASE))
