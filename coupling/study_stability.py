@@ -218,8 +218,12 @@ def _child(spec_path: str) -> None:
     Path(spec["result"]).write_text(json.dumps(res))
 
 
-def run_point(point: Point, scene: dict[str, Any], work: Path, timeout_s: float) -> Point:
-    """Run one point in a child process and fill its outcome."""
+def run_point(point: Point, scene: dict[str, Any], work: Path, timeout_s: float,
+              concurrent_runs: int = 1) -> Point:
+    """Run one point in a child process and fill its outcome; ``concurrent_runs`` children
+    run at once and share the cores (:func:`lbm.threadlayer.child_environment`)."""
+    from lbm.threadlayer import child_environment
+
     work.mkdir(parents=True, exist_ok=True)
     spec = {"scene": scene, "out": str(work), "result": str(work / "result.json")}
     spec_path = work / "spec.json"
@@ -228,7 +232,8 @@ def run_point(point: Point, scene: dict[str, Any], work: Path, timeout_s: float)
     t0 = time.perf_counter()
     try:
         proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                              timeout=timeout_s, check=False)
+                              timeout=timeout_s, check=False,
+                              env=child_environment(concurrent_runs))
     except subprocess.TimeoutExpired:
         point.outcome, point.detail = "timeout", f"no result within {timeout_s:g} s"
         point.wall_s = time.perf_counter() - t0
@@ -361,7 +366,8 @@ def run_study(out: Path, scale_name: str, workers: int = 1) -> list[Point]:
         first = todo.pop(0)
         run_point(*first, scale["warmup_timeout_s"])
     with concurrent.futures.ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(run_point, p, s, w, scale["timeout_s"]) for p, s, w in todo]
+        futures = [pool.submit(run_point, p, s, w, scale["timeout_s"], workers)
+                   for p, s, w in todo]
         for fut in concurrent.futures.as_completed(futures):
             p = fut.result()
             print(f"{p.map} {p.x_name}={p.x:g} {p.y_name}={p.y:g}: pre-flight {p.preflight}, "

@@ -152,7 +152,8 @@ def _execute(point: Mapping[str, Any], work_dir: Path) -> dict[str, Any]:
 
 
 def run_point(point: SweepPoint, *, timeout_s: float | None = None,
-              keep_dir: str | os.PathLike[str] | None = None) -> dict[str, Any]:
+              keep_dir: str | os.PathLike[str] | None = None,
+              concurrent_runs: int = 1) -> dict[str, Any]:
     """Run one point in a fresh Python subprocess and return its record (never raises for
     the point's own failures).
 
@@ -163,6 +164,9 @@ def run_point(point: SweepPoint, *, timeout_s: float | None = None,
         ``failed``.
     keep_dir : folder for the run's files (``results.h5``, LIGGGHTS log); None: a temporary
         folder removed afterwards (workers of a remote cluster need no shared disk).
+    concurrent_runs : how many points run at once on this machine; the subprocess gets
+        ``1 / concurrent_runs`` of its cores as numba threads
+        (:func:`lbm.threadlayer.child_environment`).
 
     Returns
     -------
@@ -176,6 +180,10 @@ def run_point(point: SweepPoint, *, timeout_s: float | None = None,
         raise TypeError(f"point must be a SweepPoint, got {type(point).__name__}")
     if timeout_s is not None and (isinstance(timeout_s, bool) or not timeout_s > 0):
         raise ValueError(f"timeout_s must be > 0 or None, got {timeout_s!r}")
+    from lbm.threadlayer import child_environment
+
+    env = child_environment(concurrent_runs)  # raises for a bad concurrent_runs
+    env.setdefault("PYTHONHASHSEED", "0")
     t0 = time.perf_counter()
     cpu0 = _children_cpu_s()
     with contextlib.ExitStack() as stack:
@@ -189,8 +197,6 @@ def run_point(point: SweepPoint, *, timeout_s: float | None = None,
         spec_path.write_text(json.dumps(point.to_dict(), default=repr))
         cmd = [sys.executable, "-m", "coupling.sweep", str(spec_path), str(out_path),
                str(base / "run")]
-        env = dict(os.environ)
-        env.setdefault("PYTHONHASHSEED", "0")
         try:
             proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s,
                                   env=env, check=False)
@@ -418,9 +424,13 @@ def _run_dask(todo: Sequence[SweepPoint], finish: Callable[[dict[str, Any]], Non
                 n_workers=workers, threads_per_worker=1, processes=True,
                 dashboard_address=None, memory_limit=0))
             client = stack.enter_context(Client(cluster))
+            concurrent_runs = workers  # the points share this machine's cores
         else:
             client = stack.enter_context(Client(scheduler))
-        futures = {client.submit(run_point, p, timeout_s=timeout_s, pure=False,
+            concurrent_runs = 1  # remote workers run on their own machines
+        futures = {client.submit(run_point, p, timeout_s=timeout_s,
+                                 concurrent_runs=concurrent_runs,
+                                 pure=False,
                                  key=f"emlbdem-point-{p.key}-{point_hash(p)[:12]}"): p
                    for p in todo}
         for fut in as_completed(futures):

@@ -9,6 +9,7 @@ import sys
 
 import numba
 import numpy as np
+import pytest
 
 from lbm import threadlayer
 
@@ -56,3 +57,34 @@ def test_import_puts_openmp_first():
     expected = "omp" if _omp_available() else "workqueue"
     assert _layer_in_child() == expected
     assert _layer_in_child(NUMBA_THREADING_LAYER="workqueue") == "workqueue"
+
+
+def test_child_environment_shares_the_cores():
+    env = threadlayer.child_environment(2, {"PATH": "/bin"}, cpus=16)
+    assert env == {"PATH": "/bin", "NUMBA_NUM_THREADS": "8"}
+    assert threadlayer.child_environment(3, {}, cpus=2)["NUMBA_NUM_THREADS"] == "1"
+    assert threadlayer.child_environment(1, {}, cpus=2)["NUMBA_NUM_THREADS"] == "2"
+    # the user's own setting wins
+    assert threadlayer.child_environment(2, {"NUMBA_NUM_THREADS": "4"},
+                                         cpus=2)["NUMBA_NUM_THREADS"] == "4"
+    for bad in (0, -1, 1.5, True, "2"):
+        with pytest.raises(ValueError, match="concurrent_runs must be an int >= 1"):
+            threadlayer.child_environment(bad, {})
+
+
+def test_sweep_points_get_their_share_of_the_cores(monkeypatch):
+    """run_point hands the subprocess 1 / concurrent_runs of the cores (no subprocess is
+    started here: subprocess.run is replaced)."""
+    from coupling import sweep
+
+    seen = {}
+
+    def fake_run(cmd, **kwargs):
+        seen["env"] = kwargs["env"]
+        raise sweep.subprocess.TimeoutExpired(cmd, 1.0)
+
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    monkeypatch.setattr(sweep.subprocess, "run", fake_run)
+    point = sweep.SweepPoint(key="p", scene={}, analysis="x:y")
+    rec = sweep.run_point(point, timeout_s=1.0, concurrent_runs=os.cpu_count() or 1)
+    assert rec["status"] == "failed" and seen["env"]["NUMBA_NUM_THREADS"] == "1"
