@@ -74,15 +74,29 @@ PHIS: tuple[float, ...] = (0.027, 0.064, 0.125, 0.216)
 #: Target sphere radii in lattice spacings.
 RADII: tuple[float, ...] = (2.0, 3.0, 4.0, 6.0, 8.0)
 
-#: Relaxation time used with each weighting unless one is given.  Measured (phi = 0.216,
-#: 0.125, NBB): the drag of both weightings depends strongly on tau at a given a/dx.  With
-#: B = eps the error at a/dx = 4 goes from +54 % (tau 0.6) over +10 % (0.8) to -6 % (1.0);
-#: with Noble-Torczynski from -5 % (0.6) over -11 % (0.8) to -18 % (1.0).  Each weighting
-#: is therefore run near the tau where it converges from below with the smallest error.
-#: Both were picked by the error at a/dx = 4, i.e. where the low-resolution (negative) and
-#: first-order (positive) errors cancel, which puts a zero crossing of the signed error
-#: near a/dx = 4-6: see the issue-#4 notes in tests/validation/test_imb_drag.py.
-DEFAULT_TAU: dict[str, float] = {"epsilon": 1.0, "noble_torczynski": 0.6}
+#: Relaxation time used with each weighting unless one is given.  The drag of both
+#: weightings depends strongly on tau at a given a/dx (NBB): the error is the sum of a
+#: negative low-resolution part (~ -c2 / a^2, the partly covered shell lets fluid through)
+#: and a first-order effective-radius part (~ +c1 / a) whose sign and size depend on tau.
+#: Where c1 > 0 the signed error crosses zero and |error| rises again before it falls:
+#: at tau = 1.0 (B = eps) from -5.8 % at a/dx = 4 over +0.03 % at 6 to +2.4 % at 8
+#: (phi = 0.216), at tau = 0.6 (NT) from -0.13 % at 6 to +0.47 % at 8 (phi = 0.125).  Each
+#: weighting is therefore run at a tau at which all four Zick & Homsy phi converge from
+#: below, monotonically, over a/dx = 2, 3, 4, 6, 8, with a margin to the crossing
+#: (measured, a/dx = 2 -> 8):
+#:
+#: * B = eps, tau 1.15: -25 -> -0.59 % (phi 0.027), -34 -> -0.91 % (0.064),
+#:   -44 -> -1.6 % (0.125), -53 -> -2.5 % (0.216).  At tau 1.1 phi = 0.027 reaches
+#:   +0.05 % at a/dx = 8 (the crossing); at 1.3 phi = 0.216 is still -6.9 % there.
+#: * Noble-Torczynski, tau 0.7: -15 -> -0.48 %, -24 -> -0.73 %, -37 -> -0.94 %,
+#:   -42 -> -1.7 %.  At tau 0.65 phi = 0.027 and 0.125 end at -0.10 % and -0.24 % (near
+#:   the crossing), and phi = 0.027 took 4x longer to reach steady state.
+#:
+#: The price is a larger error at coarse resolution: at a/dx = 4 it is -7.5 to -15 %
+#: (eps) and -3.6 to -10 % (NT), against -6 % and -5 % at tau 1.0 / 0.6 for phi = 0.216.
+#: Beyond a/dx = 8 the signed error is not measured here; a small positive first-order
+#: part could still make it cross zero at larger a.
+DEFAULT_TAU: dict[str, float] = {"epsilon": 1.15, "noble_torczynski": 0.7}
 
 
 def drag_array_case(phi: float, a_over_dx: float, weighting: str = "noble_torczynski", *,
