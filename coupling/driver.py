@@ -41,6 +41,7 @@ from coupling.scene import (
     FractureDomain,
     Scene,
     SceneError,
+    lattice_mach,
     mach_problem,
     neighbor_skin_m,
     particle_speed_estimate,
@@ -196,6 +197,7 @@ class CoupledSimulation:
         self.overwrite = bool(overwrite)
         self._check_supported()  # before packing: refuse unsupported scenes before any work
         self.particles = scene_particles(scene, self.base_dir, self.out_dir)
+        self._speed_estimate_m_s = self._loaded_speed_estimate()
         self._check_loaded_mach()
         d = scene.derived
         self.n_steps = d.n_steps
@@ -242,8 +244,8 @@ class CoupledSimulation:
         if not (s.fluid.enabled and s.lattice is not None and dt is not None
                 and self.particles.n):
             return
-        speed = self._loaded_speed_estimate()
-        mach = speed * dt / s.lattice.dx_m * math.sqrt(3.0)
+        speed = self._speed_estimate_m_s
+        mach = lattice_mach(speed, dt, s.lattice.dx_m)
         problem = mach_problem(speed, mach, s.lattice.mach_limit)
         if problem is not None:
             raise SceneError([("lattice.mach_limit", problem + " (particles as loaded)")])
@@ -323,7 +325,7 @@ class CoupledSimulation:
         """LIGGGHTS neighbour skin [m] (:func:`coupling.scene.neighbor_skin_m`) from the
         speed estimate of the loaded particles."""
         return neighbor_skin_m(float(self.particles.diameters_m.min()),
-                               self._loaded_speed_estimate(), self.scene.derived.dem_dt_s)
+                               self._speed_estimate_m_s, self.scene.derived.dem_dt_s)
 
     def _build_fracture_dem(self, dem: Any, skin_m: float) -> None:
         """DEM of a fracture scene: ``fracture_run.in`` with the walls' STL meshes written
@@ -566,7 +568,7 @@ class CoupledSimulation:
                 return outside
             if self.fluid is not None:
                 speed = float(np.sqrt((vel * vel).sum(axis=1)).max())
-                mach = speed * self.units.dt_s / self.units.dx_m * math.sqrt(3.0)
+                mach = lattice_mach(speed, self.units.dt_s, self.units.dx_m)
                 limit = self.scene.lattice.mach_limit
                 if mach > limit:
                     return (f"particles: speed {speed:.4g} m/s is lattice Mach {mach:.3g} > "

@@ -1114,7 +1114,7 @@ def _check_scene(s: Scene, p: _Problems) -> Derived | None:
     speed = _speed_estimate(s)
     mach = None
     if lat is not None and lbm_dt is not None:
-        mach = speed * lbm_dt / lat.dx_m / _CS
+        mach = lattice_mach(speed, lbm_dt, lat.dx_m)
         problem = mach_problem(speed, mach, lat.mach_limit)
         if problem is not None:
             p.add("lattice.mach_limit", problem)
@@ -1267,6 +1267,11 @@ def neighbor_skin_m(min_diameter_m: float, speed_m_s: float, dem_dt_s: float | N
     if dem_dt_s is None or not (math.isfinite(speed_m_s) and speed_m_s > 0.0):
         return high
     return min(high, max(SKIN_MIN_FRACTION * d, 2.0 * speed_m_s * dem_dt_s * SKIN_REBUILD_STEPS))
+
+
+def lattice_mach(speed_m_s: float, lbm_dt_s: float, dx_m: float) -> float:
+    """Lattice Mach number ``|u| dt / dx / c_s`` (c_s = 1/sqrt(3)) of an SI speed [m/s]."""
+    return abs(speed_m_s) * lbm_dt_s / dx_m / _CS
 
 
 def mach_problem(speed_m_s: float, mach: float, mach_limit: float) -> str | None:

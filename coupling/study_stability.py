@@ -184,7 +184,7 @@ def _child(spec_path: str) -> None:
 
     from coupling.driver import CoupledSimulation, SimulationError
     from coupling.output import open_results
-    from coupling.scene import scene_from_dict
+    from coupling.scene import lattice_mach, scene_from_dict
 
     spec = json.loads(Path(spec_path).read_text())
     out = Path(spec["out"])
@@ -205,7 +205,7 @@ def _child(spec_path: str) -> None:
     finite = bool(np.isfinite(vel).all())
     speed = float(np.sqrt((vel ** 2).sum(axis=-1)).max()) if vel.size and finite else math.nan
     d = scene.derived
-    res["max_particle_mach"] = speed * d.lbm_dt_s / scene.lattice.dx_m * math.sqrt(3.0)
+    res["max_particle_mach"] = lattice_mach(speed, d.lbm_dt_s, scene.lattice.dx_m)
     # the step that tripped the guard is not recorded; take its Mach from the message
     tripped = re.search(r"lattice Mach ([0-9.eE+-]+) >", res["detail"])
     if tripped:
