@@ -64,8 +64,11 @@ _USER_SETTINGS = ("NUMBA_THREADING_LAYER", "NUMBA_THREADING_LAYER_PRIORITY")
 
 
 def _layer_chosen() -> bool:
-    from numba.np.ufunc import parallel
-    return bool(parallel._is_initialized)
+    try:
+        numba.threading_layer()  # raises ValueError before the first parallel launch
+    except ValueError:
+        return False
+    return True
 
 
 def configure(environ: dict | None = None) -> bool:
@@ -95,9 +98,10 @@ def configure(environ: dict | None = None) -> bool:
 def current_layer() -> str | None:
     """The threading layer numba chose in this process, or None before the first
     parallel launch."""
-    if not _layer_chosen():
+    try:
+        return numba.threading_layer()
+    except ValueError:  # not chosen yet
         return None
-    return numba.threading_layer()
 
 
 def child_environment(concurrent_runs: int, environ: dict | None = None,
