@@ -31,17 +31,27 @@ Data structures (all flat arrays, so the per-step work scales with covered nodes
 * dense fields on the grid: ``node_b[z, y, x]`` (sum of B, 0 where uncovered),
   ``node_us[3, z, y, x]`` (the B-weighted solid velocity including rotation,
   ``v + omega x r``, at covered nodes; :attr:`IMBCoupling.cov_us` lists it by covered
-  index), ``node_mom[3, z, y, x]``, ``node_owner[z, y, x]`` (int32: the particle at
-  single-owner nodes, :data:`SHARED_NODE` or :data:`UNCOVERED_NODE`) and the row flags
-  ``row_cov[z, y]`` (1 where an x row holds a covered node).
+  index), ``node_mom[3, z, y, x]`` (kept by the ``rows`` kernel only when asked,
+  ``record_momentum``), ``node_owner[z, y, x]`` (int32: the particle at single-owner
+  nodes, :data:`SHARED_NODE` or :data:`UNCOVERED_NODE`) and the row flags
+  ``row_cov[z, y]`` (1 where an x row holds a covered node);
+* the footprints cut into x-row *segments* (:func:`build_row_segments`, rebuilt with
+  the covered list): by row ``row_seg_start[nz * ny + 1]`` with ``seg_i0``,
+  ``seg_len``, ``seg_e0`` (first entry), ``seg_b0`` / ``seg_b`` (their B_d copied in
+  row order) and ``seg_slot`` (the segment's place in particle order); in particle
+  order ``part_seg_start`` (indexed by the slot order) with ``part_ijk[3, :]`` and the
+  per-step sums ``seg_sum[:, 5]`` from which the forces and torques are added up.
 
 Step kernels
 ------------
 :func:`stream_collide_imb_rows` (default) works by x rows like the solver's plain
 kernel, with its voxel wall mask and float32 or float64 populations: rows without a
-covered node take the plain path, covered rows Eq. 14 in vectorisable loops.
+covered node take the plain path, covered rows Eq. 14 in vectorisable loops, and the
+momentum exchange of each covered row is summed over its segments while the row is in
+cache; :func:`segment_force_torque` turns these sums into Eqs. 20-21.
 :func:`stream_collide_imb` is the scalar per-node kernel it replaced (float64, domain
-faces only), kept as the reference it is tested against.
+faces only), kept as the reference it is tested against, with
+:func:`particle_force_torque` (the sums over each particle's entries).
 
 Sign convention of the force
 ----------------------------
@@ -498,6 +508,171 @@ def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n
             cov_entry[cov_cursor[c]] = e
             cov_cursor[c] += 1
     return n, n_shared
+
+
+@njit(cache=True)
+def build_row_segments(order, offsets, counts, entry_ijk, ny, row_seg_start, seg_i0,
+                       seg_len, seg_e0, seg_b0, seg_slot, part_seg_start, part_ijk):
+    """The footprints cut into x-row segments, listed by row and by particle (serial,
+    O(entries)).
+
+    A *segment* is a run of one particle's entries along an x row at consecutive nodes
+    ``i0 .. i0 + len - 1`` (a sphere meets a row in one run; a run that wraps round a
+    periodic x face is two segments).  The row kernel :func:`stream_collide_imb_rows`
+    sums the momentum exchange of each segment right after it has collided the row (the
+    row still in cache); :func:`segment_force_torque` adds the segments up per particle.
+
+    Parameters
+    ----------
+    order : (n,) int64, the particle order: that of the entry slots
+        (:meth:`IMBCoupling.set_particles` lays them out in space), so that the entries
+        are read in memory order and the particle order of the segments follows space
+        too (a row's segments are then written near each other by the row kernel).
+    offsets, counts : entry slots (module docstring); entries are in (k, j, i) order
+        (:func:`sphere_footprint`).
+    entry_ijk : (3, offsets[-1]) int32, node coordinates (:func:`entry_coordinates`).
+    ny : int, grid size along y (row ``r = k * ny + j``).
+    row_seg_start : (nz * ny + 1,) int64, output: the segments of row ``r`` are
+        ``row_seg_start[r] : row_seg_start[r + 1]`` (segment indices are in row order).
+    seg_i0, seg_len : (capacity,) int32, output: first node along x, number of nodes.
+    seg_e0 : (capacity,) int64, output: entry index of the segment's first node (its
+        ``len`` entries follow it in the particle's slot).
+    seg_b0 : (capacity,) int64, output: where the segment's weights start in the
+        row-ordered copy of ``entry_b`` (:func:`segment_weights`).
+    seg_slot : (capacity,) int64, output: the segment's place in particle order, where
+        the row kernel writes its sums.
+    part_seg_start : (n + 1,) int64, output: the segments of particle ``order[w]`` hold
+        the places ``part_seg_start[w] : part_seg_start[w + 1]`` of the particle order.
+    part_ijk : (3, capacity) int32, output: ``(i0, j, k)`` of each segment, in particle
+        order.
+
+    Returns
+    -------
+    int, the number of segments; when it exceeds ``capacity`` nothing but
+    ``row_seg_start`` was written: call again with larger arrays.
+    """
+    n_rows = row_seg_start.size - 1
+    for r in range(n_rows + 1):
+        row_seg_start[r] = 0
+    total = 0
+    for w in range(order.size):
+        p = order[w]
+        pi = -2
+        pr = -1
+        for e in range(offsets[p], offsets[p] + counts[p]):
+            i = entry_ijk[0, e]
+            r = entry_ijk[2, e] * ny + entry_ijk[1, e]
+            if r != pr or i != pi + 1:
+                row_seg_start[r + 1] += 1
+                total += 1
+            pi = i
+            pr = r
+    if total > seg_len.size:
+        return total
+    for r in range(n_rows):
+        row_seg_start[r + 1] += row_seg_start[r]
+    n_part = 0
+    for w in range(order.size):  # row_seg_start[r] is row r's fill cursor here
+        p = order[w]
+        part_seg_start[w] = n_part
+        pi = -2
+        pr = -1
+        cur = 0
+        for e in range(offsets[p], offsets[p] + counts[p]):
+            i = entry_ijk[0, e]
+            r = entry_ijk[2, e] * ny + entry_ijk[1, e]
+            if r != pr or i != pi + 1:
+                cur = row_seg_start[r]
+                row_seg_start[r] = cur + 1
+                seg_i0[cur] = i
+                seg_len[cur] = 0
+                seg_e0[cur] = e
+                seg_slot[cur] = n_part
+                part_ijk[0, n_part] = i
+                part_ijk[1, n_part] = entry_ijk[1, e]
+                part_ijk[2, n_part] = entry_ijk[2, e]
+                n_part += 1
+            seg_len[cur] += 1
+            pi = i
+            pr = r
+    part_seg_start[order.size] = n_part
+    for r in range(n_rows, 0, -1):  # the cursors ended at the next row's start
+        row_seg_start[r] = row_seg_start[r - 1]
+    row_seg_start[0] = 0
+    b0 = 0
+    for s in range(total):
+        seg_b0[s] = b0
+        b0 += seg_len[s]
+    return total
+
+
+@njit(cache=True, parallel=True)
+def segment_weights(n_seg, seg_e0, seg_len, seg_b0, entry_b, seg_b):
+    """``seg_b``: the B_d of the segments' entries in row order, so that the row kernel
+    streams them (read through ``seg_e0`` instead, each segment's weights sit in another
+    particle's slot: a cache miss per segment).  Called after :func:`node_weights`."""
+    for s in prange(n_seg):
+        e0 = seg_e0[s]
+        b0 = seg_b0[s]
+        for t in range(seg_len[s]):
+            seg_b[b0 + t] = entry_b[e0 + t]
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def segment_force_torque(order, part_seg_start, part_ijk, seg_sum, positions, nx, ny, nz,
+                         px, py, pz, force, torque):
+    """Force (Eq. 20) and torque (Eq. 21) of every particle from its segments' sums.
+
+    ``seg_sum[s] = (sum B m_x, sum B m_y, sum B m_z, sum t B m_y, sum t B m_z)`` over the
+    nodes ``t = 0 .. len - 1`` of segment ``s`` (``m`` the momentum exchange ``sum_i
+    Omega_i^s c_i``, :func:`stream_collide_imb_rows`).  Along a segment the lever arm is
+    ``r = (rx0 + t, ry, rz)`` (the minimum image taken once, at its first node), so
+    ``F_d = - sum B m`` and ``T_d = - sum r x (B m)`` need only these five sums: the same
+    quantities as :func:`particle_force_torque`, summed in another order.  Each particle
+    adds its segments in a fixed order: the result does not depend on the thread count.
+    The row kernel writes the sums in particle order (``seg_slot``), so that this loop
+    streams them: read in row order through an index instead, it took 4.8 ms at 128^3
+    with 35 % coverage (256 k segments), a fifth of a plain LBM step.
+
+    Parameters
+    ----------
+    order, part_seg_start, part_ijk : the particle order and the segments of each
+        particle in it (:func:`build_row_segments`).
+    seg_sum : (capacity, 5) float64, the segment sums of the last step, particle order.
+    positions : (n, 3) float64, centres (lattice units).
+    nx, ny, nz, px, py, pz : grid size and periodic axes.
+    force, torque : (n, 3) float64, output (momentum per time step, lattice units).
+    """
+    for w in prange(order.size):
+        p = order[w]
+        x = positions[p, 0]
+        y = positions[p, 1]
+        z = positions[p, 2]
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        for s in range(part_seg_start[w], part_seg_start[w + 1]):
+            sx = seg_sum[s, 0]
+            sy = seg_sum[s, 1]
+            sz = seg_sum[s, 2]
+            rx0 = _min_image(part_ijk[0, s] + 0.5 - x, nx, px)
+            ry = _min_image(part_ijk[1, s] + 0.5 - y, ny, py)
+            rz = _min_image(part_ijk[2, s] + 0.5 - z, nz, pz)
+            fx -= sx
+            fy -= sy
+            fz -= sz
+            tx -= ry * sz - rz * sy
+            ty -= rz * sx - (rx0 * sz + seg_sum[s, 4])
+            tz -= (rx0 * sy + seg_sum[s, 3]) - ry * sx
+        force[p, 0] = fx
+        force[p, 1] = fy
+        force[p, 2] = fz
+        torque[p, 0] = tx
+        torque[p, 1] = ty
+        torque[p, 2] = tz
 
 
 def build_covered_reference(offsets, counts, entry_node):
@@ -985,13 +1160,57 @@ def _collide_rest(f_dst, t, m, tid, k, j, solid, om, w0, a1, a2, a3, a4, a5, imb
 
 
 @njit(inline="always", **_ROPTS)
-def _store_mom_row(m, tid, k, j, solid, node_mom):
+def _zero_solid_mom(m, tid, k, j, solid):
+    """``m[tid, 8:11, i] = 0`` at the row's wall nodes (no momentum exchange there)."""
     nx = m.shape[2]
     for i in range(nx):
         sol = solid[k, j, i] != 0
-        node_mom[0, k, j, i] = 0.0 if sol else m[tid, 8, i]
-        node_mom[1, k, j, i] = 0.0 if sol else m[tid, 9, i]
-        node_mom[2, k, j, i] = 0.0 if sol else m[tid, 10, i]
+        m[tid, 8, i] = 0.0 if sol else m[tid, 8, i]
+        m[tid, 9, i] = 0.0 if sol else m[tid, 9, i]
+        m[tid, 10, i] = 0.0 if sol else m[tid, 10, i]
+
+
+@njit(inline="always", **_ROPTS)
+def _store_mom_row(m, tid, k, j, node_b, node_mom):
+    """``node_mom[:, k, j, i] = m[tid, 8:11, i]`` at the row's covered nodes (B > 0)."""
+    nx = m.shape[2]
+    for i in range(nx):
+        if node_b[k, j, i] > 0.0:
+            node_mom[0, k, j, i] = m[tid, 8, i]
+            node_mom[1, k, j, i] = m[tid, 9, i]
+            node_mom[2, k, j, i] = m[tid, 10, i]
+
+
+@njit(inline="always", **_ROPTS)
+def _row_segment_sums(m, tid, k, j, ny, row_seg_start, seg_i0, seg_len, seg_b0, seg_b,
+                      seg_slot, seg_sum):
+    """The five sums of each segment of row (k, j) (:func:`segment_force_torque`) from
+    the row's momentum exchange ``m[tid, 8:11]``, written at the segment's place in
+    particle order."""
+    row = k * ny + j
+    for s in range(row_seg_start[row], row_seg_start[row + 1]):
+        i0 = seg_i0[s]
+        b0 = seg_b0[s]
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
+        qy = 0.0
+        qz = 0.0
+        for t in range(seg_len[s]):
+            b = seg_b[b0 + t]
+            ey = b * m[tid, 9, i0 + t]
+            ez = b * m[tid, 10, i0 + t]
+            sx += b * m[tid, 8, i0 + t]
+            sy += ey
+            sz += ez
+            qy += t * ey
+            qz += t * ez
+        w = seg_slot[s]
+        seg_sum[w, 0] = sx
+        seg_sum[w, 1] = sy
+        seg_sum[w, 2] = sz
+        seg_sum[w, 3] = qy
+        seg_sum[w, 4] = qz
 
 
 @njit(inline="always", **_ROPTS)
@@ -1023,21 +1242,20 @@ def _imb_pair(f_dst, fp, fn, p, n, k, j, i, rho, ux, uy, uz, base_u, vx, vy, vz,
 
 
 @njit(inline="always", **_ROPTS)
-def _imb_row(f_src, f_dst, k, j, km, kp, jm, jp, node_b, node_us, node_mom, om, w0, wa, wd,
+def _imb_row(f_src, f_dst, k, j, km, kp, jm, jp, node_b, node_us, m, tid, om, w0, wa, wd,
              gx, gy, gz, a1, a2, a3, a4, a5):
     """Stream + Eq. 14 along a whole x row whose 3 x 3 source rows hold no wall node
     (x periodic).
 
-    One loop: 15 population loads, B and u_s, 15 population stores and
-    ``sum_i Omega_i^s c_i`` per node, nothing through scratch.  As in
+    One loop: 15 population loads, B and u_s, 15 population stores per node, and
+    ``sum_i Omega_i^s c_i`` into the thread's scratch rows ``m[tid, 8:11]`` (read back by
+    :func:`_row_segment_sums` and, when recorded, :func:`_store_mom_row`).  As in
     :func:`lbm.kernels._fused_row` the periodic x neighbour is chosen by a conditional
     (gathers once vectorised).  Cutting the row into its two end nodes and an interior
     with loop-invariant offsets (contiguous loads shifted by one node) was 25-35 % slower
     with 512-bit vectors, where every such load splits a cache line: 64^3 / 128^3 with
     every row covered, 41.2 / 35.2 against 62.4 / 45.6 MLUPS, results bit-identical.
     Every node takes Eq. 14; ``B = 0`` at the row's uncovered nodes reduces it to Eq. 9.
-    ``node_mom`` is stored at covered nodes (``B > 0``) only: skipping the row's uncovered
-    ones was 5 % faster at 128^3 with 40 % of a covered row's nodes uncovered.
     Arithmetic is float64 whatever the population dtype.
     """
     nx = f_src.shape[3]
@@ -1101,15 +1319,16 @@ def _imb_row(f_src, f_dst, k, j, km, kp, jm, jp, node_b, node_us, node_mom, om, 
                         vz, base_s, b, omb, fob, 1.0, -1.0, 1.0, wd, g11, a1, a2, a3, a4, a5)
         d13 = _imb_pair(f_dst, f13, f14, 13, 14, k, j, i, rho, ux, uy, uz, base_u, vx, vy,
                         vz, base_s, b, omb, fob, -1.0, 1.0, 1.0, wd, g13, a1, a2, a3, a4, a5)
-        if b > 0.0:  # only covered nodes are read back (masked stores once vectorised)
-            node_mom[0, k, j, i] = d1 + d7 + d9 + d11 - d13
-            node_mom[1, k, j, i] = d3 + d7 + d9 - d11 + d13
-            node_mom[2, k, j, i] = d5 + d7 - d9 + d11 + d13
+        m[tid, 8, i] = d1 + d7 + d9 + d11 - d13
+        m[tid, 9, i] = d3 + d7 + d9 - d11 + d13
+        m[tid, 10, i] = d5 + d7 - d9 + d11 + d13
 
 
 @njit(parallel=True, **_ROPTS)
 def stream_collide_imb_rows(f_src, f_dst, solid, tau, gx, gy, gz, px, py, pz, node_b,
-                            node_us, row_cov, operator, node_mom, scratch_f, scratch_m):
+                            node_us, row_cov, operator, node_mom, record, row_seg_start,
+                            seg_i0, seg_len, seg_b0, seg_b, seg_slot, seg_sum, scratch_f,
+                            scratch_m):
     """One pull-stream + collide step, Eq. 14 at covered nodes, Eq. 9 elsewhere, by rows.
 
     The same step as :func:`stream_collide_imb` (its reference) with the voxel wall mask
@@ -1119,8 +1338,21 @@ def stream_collide_imb_rows(f_src, f_dst, solid, tau, gx, gy, gz, px, py, pz, no
     :func:`lbm.kernels.stream_collide_pull`), then every x loop touches few arrays so
     that it vectorises.  A row without covered node (``row_cov == 0``) takes the plain
     BGK + Strack & Cook path; a covered row takes Eq. 14 at every node (``B = 0`` at its
-    uncovered nodes reduces it to Eq. 9 exactly) and stores ``sum_i Omega_i^s c_i`` in
-    ``node_mom``.  Solid nodes get the rest state ``w_q`` (and ``node_mom = 0``).
+    uncovered nodes reduces it to Eq. 9 exactly) and leaves ``sum_i Omega_i^s c_i`` of
+    the row in the thread's scratch.  Solid nodes get the rest state ``w_q`` (and no
+    momentum exchange).  Right after each covered row, while it is in cache, the sums of
+    the footprint segments on it are written (:func:`_row_segment_sums`), from which
+    :func:`segment_force_torque` gives the forces and torques.  This replaced storing
+    ``node_mom`` every step and gathering it back over each particle's entries
+    (:func:`particle_force_torque`): at 128^3 with 35 % coverage (6490 spheres of
+    a/dx = 3, 257 k segments) the IMB step went from 1.66 / 1.69 / 1.76 to 1.52 / 1.51 /
+    1.56 times the plain step (three same-process A/B runs, medians of 21 alternating
+    repeats; the step without the force part 1.30-1.35).  Two details carry it: the
+    segments' B_d are copied in row order (:func:`segment_weights`; read from the
+    particles' slots they cost a cache miss per segment) and the sums are written in
+    particle order (read back through an index, :func:`segment_force_torque` took 4.8
+    instead of 1.4 ms).  Inlining the fast row once per operator, with its coefficients
+    as constants, measured no faster (1.30 / 1.36 against 1.32 / 1.36) and is not done.
     Arithmetic is float64 whatever the population dtype.
 
     Parameters
@@ -1135,8 +1367,15 @@ def stream_collide_imb_rows(f_src, f_dst, solid, tau, gx, gy, gz, px, py, pz, no
     node_us : (3, nz, ny, nx) float64, solid velocity.
     row_cov : (nz, ny) uint8, 1 where the row holds a covered node.
     operator : int, index in :data:`OPERATORS`.
-    node_mom : (3, nz, ny, nx) float64, output at the covered nodes (B > 0); other nodes
-        may be left untouched.
+    node_mom : (3, nz, ny, nx) float64, output at the covered nodes (B > 0) when
+        ``record``; other nodes are left untouched.
+    record : bool, store ``sum_i Omega_i^s c_i`` in ``node_mom`` (it is needed only to
+        inspect the momentum exchange: the forces come from the segment sums).
+    row_seg_start, seg_i0, seg_len, seg_b0, seg_slot : the footprints' row segments
+        (:func:`build_row_segments`).
+    seg_b : float64, their B_d in row order (:func:`segment_weights`).
+    seg_sum : (>= n_seg, 5) float64, output: the sums of each segment, at ``seg_slot``
+        (:func:`segment_force_torque`).
     scratch_f : (n_threads, 15, nx) of the population dtype; scratch_m : (n_threads,
         11, nx) float64; ``n_threads >= numba.config.NUMBA_NUM_THREADS``.
     """
@@ -1175,8 +1414,12 @@ def stream_collide_imb_rows(f_src, f_dst, solid, tau, gx, gy, gz, px, py, pz, no
                                0.0, 0.0, 0.0, 0.1, 0.1, 0.0, gx, gy, gz, 1.0, 0.0, -1.0,
                                1.5, 3.0, 4.5, 9.0)
                 else:
-                    _imb_row(f_src, f_dst, k, j, km, kp, jm, jp, node_b, node_us, node_mom,
-                             om, w0, wa, wd, gx, gy, gz, a1, a2, a3, a4, a5)
+                    _imb_row(f_src, f_dst, k, j, km, kp, jm, jp, node_b, node_us, m,
+                             tid, om, w0, wa, wd, gx, gy, gz, a1, a2, a3, a4, a5)
+                    if record:
+                        _store_mom_row(m, tid, k, j, node_b, node_mom)
+                    _row_segment_sums(m, tid, k, j, ny, row_seg_start, seg_i0, seg_len,
+                                      seg_b0, seg_b, seg_slot, seg_sum)
                 continue
             _pull_row(t, tid, 0, f_src, 0, k, j, k, j, solid, 0, px, False)
             _pull_row(t, tid, 1, f_src, 2, k, j, k, j, solid, 1, px, False)
@@ -1229,7 +1472,11 @@ def stream_collide_imb_rows(f_src, f_dst, solid, tau, gx, gy, gz, px, py, pz, no
                                   om, wd, gx, gy, gz, a1, a2, a3, a4, a5)
                 _collide_pair_imb(f_dst, t, m, tid, 13, 14, k, j, solid, -1.0, 1.0, 1.0,
                                   om, wd, gx, gy, gz, a1, a2, a3, a4, a5)
-                _store_mom_row(m, tid, k, j, solid, node_mom)
+                _zero_solid_mom(m, tid, k, j, solid)
+                if record:
+                    _store_mom_row(m, tid, k, j, node_b, node_mom)
+                _row_segment_sums(m, tid, k, j, ny, row_seg_start, seg_i0, seg_len, seg_b0,
+                                  seg_b, seg_slot, seg_sum)
 
 
 def make_row_scratch(nx: int, dtype: np.dtype | type) -> tuple[np.ndarray, np.ndarray]:
@@ -1337,7 +1584,9 @@ def particle_force_torque(order, offsets, counts, entry_ijk, entry_cov, entry_b,
 
     ``F_d = - sum_n B_{d,n} m_n`` and ``T_d = sum_n r_{d,n} x (- B_{d,n} m_n)`` with
     ``m_n = sum_i Omega_i^s c_i`` from :func:`stream_collide_imb` and ``r`` the minimum
-    image of ``x_n - x_d``.
+    image of ``x_n - x_d``.  The forces of the ``fused`` kernel; the ``rows`` kernel sums
+    by row segments instead (:func:`segment_force_torque`), which avoids this gather of
+    ``m`` from main memory.
 
     Compiled with ``reassoc`` so that LLVM vectorises the six sums over a particle's
     entries (partial sums per vector lane, added at the end): the sums then differ from
@@ -1533,6 +1782,9 @@ class IMBCoupling:
         solver's ``solid``); needs ``kernel="rows"`` when it holds a wall node.
     dtype : population dtype, float64 or float32 (forces are accumulated in float64).
     kernel : ``"rows"`` (default, fast) or ``"fused"`` (the float64 scalar reference).
+    record_momentum : keep ``sum_i Omega_i^s c_i`` of every step at the covered nodes for
+        :meth:`momentum_exchange` (the ``rows`` kernel otherwise sums the forces without
+        storing it; the ``fused`` kernel always keeps it).
     """
 
     def __init__(self, shape: Sequence[int], tau: float, *,
@@ -1541,7 +1793,8 @@ class IMBCoupling:
                  solid_fraction: str = "subcell", subcells: int = 8,
                  remap_tolerance: float = 0.0,
                  solid: np.ndarray | None = None,
-                 dtype: np.dtype | type = np.float64, kernel: str = "rows") -> None:
+                 dtype: np.dtype | type = np.float64, kernel: str = "rows",
+                 record_momentum: bool = False) -> None:
         shape = tuple(shape)
         if len(shape) != 3 or not all(isinstance(n, (int, np.integer)) and n >= 1
                                       for n in shape):
@@ -1559,6 +1812,9 @@ class IMBCoupling:
         if not np.isfinite(remap_tolerance) or remap_tolerance < 0:
             raise ValueError(f"remap_tolerance must be >= 0; got {remap_tolerance!r}")
         self.kernel_code = _choice("kernel", kernel, KERNELS)
+        if not isinstance(record_momentum, (bool, np.bool_)):
+            raise TypeError(f"record_momentum must be True or False; got {record_momentum!r}")
+        self.record_momentum = bool(record_momentum)
         dt = check_dtype(dtype)
         mask = _check_mask(solid, shape)
         if kernel == "fused" and (dt != np.float64 or mask.any()):
@@ -1586,6 +1842,8 @@ class IMBCoupling:
         self.node_us = np.zeros((3,) + self.shape)
         self.node_mom = np.zeros((3,) + self.shape)
         self.row_cov = np.zeros((nz, ny), dtype=np.uint8)
+        #: The footprints' x-row segments by row (:func:`build_row_segments`).
+        self.row_seg_start = np.zeros(nz * ny + 1, dtype=np.int64)
         self.node_owner = np.full(self.shape, UNCOVERED_NODE, dtype=np.int32)
         #: Cumulative seconds spent in footprint updates and in the per-node solid state.
         self.solid_fraction_time_s = 0.0
@@ -1655,6 +1913,7 @@ class IMBCoupling:
         # slot to slot: force/torque 10.2 -> 9.0 ms at 128^3 with 35 % coverage (same
         # process, medians of 11; the velocity refresh 23.9 -> 23.0 ms)
         slot_order = spatial_order(self.positions)
+        self._slot_order = slot_order
         self.offsets = np.zeros(n + 1, dtype=np.int64)
         ends = np.cumsum(caps[slot_order])
         self.offsets[slot_order] = ends - caps[slot_order]
@@ -1685,6 +1944,13 @@ class IMBCoupling:
         self.n_cov = 0
         self.force = np.zeros((n, 3))
         self.torque = np.zeros((n, 3))
+        # a sphere meets each of the side^2 rows of its box in one run, two where the
+        # run wraps round a periodic x face; build_row_segments reports it if more
+        side = caps ** (1.0 / 3.0)
+        self._alloc_segments(int(np.rint(2.0 * side * side).sum()))
+        self.n_seg = 0
+        self.seg_b = np.zeros(total)
+        self.part_seg_start = np.zeros(n + 1, dtype=np.int64)
         self._mapped = self.positions.copy()
         #: Order the per-particle kernels visit the particles in (:func:`spatial_order`).
         self._order = np.arange(n, dtype=np.int64)
@@ -1721,6 +1987,27 @@ class IMBCoupling:
                 out[:, d] = np.mod(out[:, d], size)
         return out
 
+    def _alloc_segments(self, capacity: int) -> None:
+        self.seg_i0 = np.zeros(capacity, dtype=np.int32)
+        self.seg_len = np.zeros(capacity, dtype=np.int32)
+        self.seg_e0 = np.zeros(capacity, dtype=np.int64)
+        self.seg_b0 = np.zeros(capacity, dtype=np.int64)
+        self.seg_slot = np.zeros(capacity, dtype=np.int64)
+        self.part_ijk = np.zeros((3, capacity), dtype=np.int32)
+        self.seg_sum = np.zeros((capacity, 5))
+
+    def _build_segments(self) -> None:
+        ny = self.shape[1]
+        while True:
+            n = build_row_segments(self._slot_order, self.offsets, self.counts,
+                                   self.entry_ijk, ny, self.row_seg_start, self.seg_i0,
+                                   self.seg_len, self.seg_e0, self.seg_b0, self.seg_slot,
+                                   self.part_seg_start, self.part_ijk)
+            if n <= self.seg_len.size:
+                self.n_seg = int(n)
+                return
+            self._alloc_segments(int(n))
+
     def _remap(self, which: np.ndarray) -> None:
         nz, ny, nx = self.shape
         px, py, pz = self.periodic
@@ -1738,6 +2025,8 @@ class IMBCoupling:
             self.cov_index.reshape(-1), self.cov_node, self.n_cov, self.cov_start,
             self.cov_entry, self.cov_cursor, self.node_b.reshape(-1),
             self.row_cov.reshape(-1), nx, self.node_owner.reshape(-1), self.cov_shared)
+        if self.kernel_code == 0:
+            self._build_segments()
         self.solid_fraction_time_s += time.perf_counter() - t0
         self._update_state()
 
@@ -1751,6 +2040,9 @@ class IMBCoupling:
                          self.entry_cov, self.cov_start, self.cov_entry, self.entry_eps,
                          self.tau, self.weighting_code, self.cov_shared, self.n_shared,
                          self.cov_bsum, self.entry_b, self.node_b.reshape(-1))
+            if self.kernel_code == 0:
+                segment_weights(self.n_seg, self.seg_e0, self.seg_len, self.seg_b0,
+                                self.entry_b, self.seg_b)
         node_solid_velocity(self.node_owner, self.row_cov, self.positions, self.velocities,
                             self.omegas, px, py, pz, self.cov_shared, self.n_shared,
                             self.cov_start, self.cov_entry, self.entry_owner, self.entry_b,
@@ -1801,12 +2093,13 @@ class IMBCoupling:
         if self.kernel_code == 0:
             stream_collide_imb_rows(f_src, f_dst, self.solid, self.tau, g[0], g[1], g[2],
                                     px, py, pz, self.node_b, self.node_us, self.row_cov,
-                                    self.operator_code, self.node_mom, self._scratch_f,
-                                    self._scratch_m)
-            particle_force_torque(self._order, self.offsets, self.counts, self.entry_ijk,
-                                  self.entry_node, self.entry_b, self.node_mom.reshape(3, -1),
-                                  self.positions, nx, ny, nz, px, py, pz, self.force,
-                                  self.torque)
+                                    self.operator_code, self.node_mom, self.record_momentum,
+                                    self.row_seg_start, self.seg_i0, self.seg_len,
+                                    self.seg_b0, self.seg_b, self.seg_slot, self.seg_sum,
+                                    self._scratch_f, self._scratch_m)
+            segment_force_torque(self._slot_order, self.part_seg_start, self.part_ijk,
+                                 self.seg_sum, self.positions, nx, ny, nz, px, py, pz,
+                                 self.force, self.torque)
         else:
             stream_collide_imb(f_src, f_dst, self.tau, g[0], g[1], g[2], px, py, pz,
                                self.cov_index, self.cov_bsum, self._cov_us, self.operator_code,
@@ -1817,8 +2110,12 @@ class IMBCoupling:
 
     def momentum_exchange(self) -> np.ndarray:
         """``sum_i Omega_i^s c_i`` (3, n_cov) of the last step at the covered nodes
-        ``cov_node[:n_cov]`` (lattice units; allocates)."""
+        ``cov_node[:n_cov]`` (lattice units; allocates).  The ``rows`` kernel keeps it
+        only when constructed with ``record_momentum=True``."""
         if self.kernel_code == 0:
+            if not self.record_momentum:
+                raise RuntimeError("momentum_exchange needs IMBCoupling(..., "
+                                   "record_momentum=True) with the 'rows' kernel")
             return self.node_mom.reshape(3, -1)[:, self.cov_node[:self.n_cov]]
         return self.cov_mom[:, :self.n_cov].copy()
 

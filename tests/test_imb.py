@@ -115,7 +115,8 @@ def test_velocity_only_update_equals_full_state(weighting):
 def test_stream_collide_matches_reference(operator, periodic):
     rng = np.random.default_rng(3)
     pos, radii, vel, omg = _particles()
-    cp = imb.IMBCoupling(SHAPE, 0.9, periodic=periodic, operator=operator, subcells=4)
+    cp = imb.IMBCoupling(SHAPE, 0.9, periodic=periodic, operator=operator, subcells=4,
+                          record_momentum=True)
     cp.set_particles(pos, radii, vel, omg)
     rho = 1.0 + 0.01 * rng.standard_normal(SHAPE)
     u = 0.02 * rng.standard_normal((3,) + SHAPE)
@@ -317,7 +318,7 @@ def test_rows_kernel_matches_fused_kernel(operator, periodic):
     out = {}
     for kernel in imb.KERNELS:
         cp = imb.IMBCoupling(SHAPE, 0.9, periodic=periodic, operator=operator, subcells=4,
-                             kernel=kernel)
+                             kernel=kernel, record_momentum=True)
         cp.set_particles(pos, radii, vel, omg)
         g = np.empty_like(f)
         cp.step(f, g, (1e-4, -2e-4, 3e-4))
@@ -482,6 +483,105 @@ def test_covered_table_matches_reference():
     assert len(shared) > 0  # _particles overlap
     np.testing.assert_array_equal(cp.cov_shared[:cp.n_shared], shared)
     assert np.count_nonzero(cp.node_b) == np.count_nonzero(cp.weight_field())
+
+
+def _check_segments(cp):
+    """Every entry in exactly one row segment: consecutive nodes of one row, no wrap."""
+    nz, ny, nx = cp.shape
+    seen = np.zeros(cp.offsets[-1], dtype=int)
+    order = cp._slot_order
+    slot_of = {}
+    for w, p in enumerate(order):
+        for slot in range(cp.part_seg_start[w], cp.part_seg_start[w + 1]):
+            slot_of[slot] = p
+    assert cp.part_seg_start[-1] == cp.n_seg
+    for row in range(nz * ny):
+        for s in range(cp.row_seg_start[row], cp.row_seg_start[row + 1]):
+            i0, n, e0 = cp.seg_i0[s], cp.seg_len[s], cp.seg_e0[s]
+            assert n >= 1 and 0 <= i0 and i0 + n <= nx  # no wrap inside a segment
+            np.testing.assert_array_equal(cp.entry_node[e0:e0 + n],
+                                          row * nx + i0 + np.arange(n))
+            np.testing.assert_array_equal(cp.seg_b[cp.seg_b0[s]:cp.seg_b0[s] + n],
+                                          cp.entry_b[e0:e0 + n])
+            p = slot_of[cp.seg_slot[s]]
+            assert cp.offsets[p] <= e0 and e0 + n <= cp.offsets[p] + cp.counts[p]
+            np.testing.assert_array_equal(cp.part_ijk[:, cp.seg_slot[s]],
+                                          [i0, row % ny, row // ny])
+            seen[e0:e0 + n] += 1
+    assert cp.row_seg_start[-1] == cp.n_seg
+    for p in range(cp.counts.size):
+        s = cp.offsets[p]
+        assert (seen[s:s + cp.counts[p]] == 1).all()
+        assert (seen[s + cp.counts[p]:cp.offsets[p] + imb.footprint_capacity(
+            cp.radii[p])] == 0).all()
+
+
+def test_row_segments_cover_every_entry_once():
+    rng = np.random.default_rng(11)
+    n = 30
+    pos = rng.uniform(0.0, 12.0, (n, 3))
+    pos[0] = [0.3, 5.0, 6.0]  # its rows wrap round the periodic x face: two segments
+    radii = rng.uniform(0.6, 2.4, n)
+    cp = imb.IMBCoupling((12, 11, 12), 0.8, subcells=4)
+    cp.set_particles(pos, radii)
+    _check_segments(cp)
+    w0 = int(np.flatnonzero(cp._slot_order == 0)[0])
+    slots = range(cp.part_seg_start[w0], cp.part_seg_start[w0 + 1])
+    rows = [tuple(cp.part_ijk[1:, w]) for w in slots]
+    assert len(rows) > len(set(rows))  # some row of particle 0 holds two segments
+    cp.update_particles(pos + rng.uniform(-0.6, 0.6, pos.shape), np.zeros((n, 3)),
+                        np.zeros((n, 3)))  # rebuilt after a re-map
+    _check_segments(cp)
+
+
+def test_row_segment_capacity_grows():
+    pos, radii, vel, omg = _particles()
+    cp = imb.IMBCoupling(SHAPE, 0.9, subcells=4)
+    cp.set_particles(pos, radii, vel, omg)
+    f = _random_state(SHAPE)
+    cp.step(f, np.empty_like(f))
+    want = cp.force.copy(), cp.torque.copy()
+    cp._alloc_segments(1)  # too small: the build reports the size and is redone
+    cp._build_segments()
+    assert cp.seg_len.size == cp.n_seg > 1
+    cp._update_state()
+    _check_segments(cp)
+    cp.step(f, np.empty_like(f))
+    np.testing.assert_array_equal(cp.force, want[0])
+    np.testing.assert_array_equal(cp.torque, want[1])
+
+
+def test_forces_do_not_depend_on_thread_count():
+    """Each segment's sums and each particle's sum over its segments have a fixed order."""
+    import numba
+
+    pos, radii, vel, omg = _particles()
+    cp = imb.IMBCoupling(SHAPE, 0.9, subcells=4)
+    cp.set_particles(pos, radii, vel, omg)
+    f = _random_state(SHAPE)
+    threads = numba.get_num_threads()
+    out = []
+    try:
+        for n in sorted({1, threads}):
+            numba.set_num_threads(n)
+            cp.step(f, np.empty_like(f), (1e-4, 0.0, 0.0))
+            out.append((cp.force.copy(), cp.torque.copy()))
+    finally:
+        numba.set_num_threads(threads)
+    for force, torque in out[1:]:
+        np.testing.assert_array_equal(force, out[0][0])
+        np.testing.assert_array_equal(torque, out[0][1])
+
+
+def test_momentum_exchange_needs_recording():
+    cp = imb.IMBCoupling(SHAPE, 0.9, subcells=4)
+    cp.set_particles([[4.0, 4.0, 3.5]], [1.5])
+    f = _random_state(SHAPE)
+    cp.step(f, np.empty_like(f))
+    with pytest.raises(RuntimeError, match="record_momentum=True"):
+        cp.momentum_exchange()
+    with pytest.raises(TypeError, match="record_momentum must be True or False"):
+        imb.IMBCoupling(SHAPE, 0.9, record_momentum="yes")
 
 
 def test_from_solver_takes_mask_and_dtype():
