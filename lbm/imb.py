@@ -31,9 +31,10 @@ Data structures (all flat arrays, so the per-step work scales with covered nodes
 * dense fields on the grid: ``node_b[z, y, x]`` (sum of B, 0 where uncovered),
   ``node_us[3, z, y, x]`` (the B-weighted solid velocity including rotation,
   ``v + omega x r``, at covered nodes; :attr:`IMBCoupling.cov_us` lists it by covered
-  index), ``node_mom[3, z, y, x]`` (kept by the ``rows`` kernel only when asked,
-  ``record_momentum``), ``node_owner[z, y, x]`` (int32: the particle at single-owner
-  nodes, :data:`SHARED_NODE` or :data:`UNCOVERED_NODE`) and the row flags
+  index; 0 at the other nodes), ``node_mom[3, z, y, x]`` (kept by the ``rows`` kernel
+  only when asked, ``record_momentum``), ``node_owner[z, y, x]`` (int32: the particle at
+  single-owner nodes, :data:`SHARED_NODE` or :data:`UNCOVERED_NODE`; for inspection, no
+  step kernel reads it) and the row flags
   ``row_cov[z, y]`` (1 where an x row holds a covered node);
 * the footprints cut into x-row *segments* (:func:`build_row_segments`, rebuilt with
   the covered list): by row ``row_seg_start[nz * ny + 1]`` with ``seg_i0``,
@@ -442,7 +443,7 @@ def entry_coordinates(which, offsets, counts, entry_node, nx, ny, entry_ijk):
 @njit(cache=True)
 def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n_cov_old,
                   cov_start, cov_entry, cov_cursor, node_b, row_cov, nx, node_owner,
-                  cov_shared):
+                  cov_shared, node_us):
     """Rebuild the covered-node list and its node -> entries table (serial, O(entries)).
 
     Parameters
@@ -464,6 +465,8 @@ def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n
         :data:`SHARED_NODE` where several do, :data:`UNCOVERED_NODE` elsewhere (the old
         nodes are reset first).
     cov_shared : (capacity,) int64, output: the covered indices of the shared nodes.
+    node_us : (3, nz * ny * nx) float64, the solid velocity: reset to 0 at the old nodes
+        (:func:`node_solid_velocity` writes the covered ones only).
 
     Returns
     -------
@@ -475,6 +478,9 @@ def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n
         node_b[node] = 0.0
         row_cov[node // nx] = 0
         node_owner[node] = UNCOVERED_NODE
+        node_us[0, node] = 0.0
+        node_us[1, node] = 0.0
+        node_us[2, node] = 0.0
     n = 0
     for p in range(counts.size):
         s = offsets[p]
@@ -512,7 +518,8 @@ def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n
 
 @njit(cache=True)
 def build_row_segments(order, offsets, counts, entry_ijk, ny, row_seg_start, seg_i0,
-                       seg_len, seg_e0, seg_b0, seg_slot, part_seg_start, part_ijk):
+                       seg_len, seg_owner, seg_e0, seg_b0, seg_slot, part_seg_start,
+                       part_ijk):
     """The footprints cut into x-row segments, listed by row and by particle (serial,
     O(entries)).
 
@@ -520,7 +527,8 @@ def build_row_segments(order, offsets, counts, entry_ijk, ny, row_seg_start, seg
     ``i0 .. i0 + len - 1`` (a sphere meets a row in one run; a run that wraps round a
     periodic x face is two segments).  The row kernel :func:`stream_collide_imb_rows`
     sums the momentum exchange of each segment right after it has collided the row (the
-    row still in cache); :func:`segment_force_torque` adds the segments up per particle.
+    row still in cache); :func:`segment_force_torque` adds the segments up per particle;
+    :func:`node_solid_velocity` fills the solid velocity segment by segment.
 
     Parameters
     ----------
@@ -535,6 +543,7 @@ def build_row_segments(order, offsets, counts, entry_ijk, ny, row_seg_start, seg
     row_seg_start : (nz * ny + 1,) int64, output: the segments of row ``r`` are
         ``row_seg_start[r] : row_seg_start[r + 1]`` (segment indices are in row order).
     seg_i0, seg_len : (capacity,) int32, output: first node along x, number of nodes.
+    seg_owner : (capacity,) int64, output: the particle.
     seg_e0 : (capacity,) int64, output: entry index of the segment's first node (its
         ``len`` entries follow it in the particle's slot).
     seg_b0 : (capacity,) int64, output: where the segment's weights start in the
@@ -586,6 +595,7 @@ def build_row_segments(order, offsets, counts, entry_ijk, ny, row_seg_start, seg
                 row_seg_start[r] = cur + 1
                 seg_i0[cur] = i
                 seg_len[cur] = 0
+                seg_owner[cur] = p
                 seg_e0[cur] = e
                 seg_slot[cur] = n_part
                 part_ijk[0, n_part] = i
@@ -811,9 +821,9 @@ def node_weights(order, offsets, counts, entry_node, entry_cov, cov_start, cov_e
 
 
 @njit(cache=True, parallel=True)
-def node_solid_velocity(node_owner, row_cov, positions, velocities, omegas, px, py, pz,
-                        cov_shared, n_shared, cov_start, cov_entry, entry_owner, entry_b,
-                        entry_ijk, entry_node, node_us):
+def node_solid_velocity(row_seg_start, seg_i0, seg_len, seg_owner, positions, velocities,
+                        omegas, nx, px, py, pz, cov_shared, n_shared, cov_start, cov_entry,
+                        entry_owner, entry_b, entry_ijk, entry_node, node_us):
     """Solid velocity u_s of Eq. 14 at every covered node, from the particles' state.
 
     ``u_s = v_d + omega_d x r`` at a node only particle ``d`` covers, and the B-weighted
@@ -822,51 +832,51 @@ def node_solid_velocity(node_owner, row_cov, positions, velocities, omegas, px, 
     step (the centres and velocities change even when no footprint does), after
     :func:`node_weights` when one did.
 
-    Single-owner nodes are done over the grid, x rows of the covered rows in memory
-    order (prange over z), the particle read from ``node_owner``: the stores then stream
-    and the particle state is a small table that stays in cache.  Looping over each
-    particle's entries instead, with its state in registers and the stores scattered
-    over the grid, took 19.5 against 7.0 ms at 128^3 with 35 % coverage (1.3 M entries)
-    and 1.17 against 0.58 ms at 64^3 (results bit-identical).  The row loop has no branch
-    (the particle table is read at index 0 for nodes without a single owner, and 0 is
-    stored there): 0.84 -> 0.76 ms on the fracture_35 lattice and 5.0 -> 4.6 ms at 128^3,
-    35 % (same-process A/B, covered nodes bit-identical).  Shared nodes follow, over
-    ``cov_shared`` (at a shared node ``entry_b`` may be the clipped ``B_d / sum``: the
-    weighted mean does not depend on a common factor).
+    By row segments (:func:`build_row_segments`), rows in memory order (prange over z):
+    along a segment ``r = (rx0 + t, ry, rz)``, so ``u_s`` is a constant in x and linear in
+    y and z, computed once per segment and stored in a contiguous run.  The shared nodes
+    (written by each of their segments in turn) are then set over ``cov_shared`` (at a
+    shared node ``entry_b`` may be the clipped ``B_d / sum``: the weighted mean does not
+    depend on a common factor).  Before, a branch-free loop over every node of the
+    covered rows read the particle from a node-owner map and its state from the particle
+    table; the segments take 0.39 against 0.62 ms on the fracture_35 lattice (243 k nodes
+    in covered rows, 116 k covered, 20 k segments) and 3.85 against 5.09 ms at 128^3 with
+    35 % coverage (same-process A/B, medians of 41 and 21; covered nodes equal to 1e-17).
 
     Parameters
     ----------
-    node_owner : (nz, ny, nx) int32, from :func:`build_covered`.
-    row_cov : (nz, ny) uint8, 1 where a row holds a covered node.
+    row_seg_start, seg_i0, seg_len, seg_owner : the footprints' row segments.
     positions, velocities, omegas : (n, 3) float64, lattice units.
-    px, py, pz : bool, periodic axes.
+    nx : int, grid size along x; px, py, pz : bool, periodic axes.
     cov_shared, n_shared : the shared covered nodes (:func:`build_covered`).
     cov_start, cov_entry : the node -> entries table (:func:`build_covered`).
     entry_owner : (offsets[-1],) int64, the particle of each entry slot.
     entry_b : (offsets[-1],) float64, B_d from :func:`node_weights`.
     entry_ijk : (3, offsets[-1]) int32, node coordinates (:func:`entry_coordinates`).
     entry_node : (offsets[-1],) int64, flat node of each entry.
-    node_us : (3, nz, ny, nx) float64, output at covered nodes; 0 at the other nodes
-        of covered rows (where B = 0, so the step does not use it), others untouched.
+    node_us : (3, nz, ny, nx) float64, output at the covered nodes; the others are not
+        touched (:func:`build_covered` zeroes the nodes a re-map uncovers).
     """
-    nz, ny, nx = node_owner.shape
+    _, nz, ny, _ = node_us.shape
     for k in prange(nz):
         for j in range(ny):
-            if row_cov[k, j] == 0:
-                continue
-            for i in range(nx):  # branch-free: every node of the row is stored
-                p = node_owner[k, j, i]
-                on = p >= 0
-                q = p if on else 0
-                rx = _min_image(i + 0.5 - positions[q, 0], nx, px)
+            row = k * ny + j
+            for s in range(row_seg_start[row], row_seg_start[row + 1]):
+                q = seg_owner[s]
+                i0 = seg_i0[s]
+                rx0 = _min_image(i0 + 0.5 - positions[q, 0], nx, px)
                 ry = _min_image(j + 0.5 - positions[q, 1], ny, py)
                 rz = _min_image(k + 0.5 - positions[q, 2], nz, pz)
-                ux = velocities[q, 0] + omegas[q, 1] * rz - omegas[q, 2] * ry
-                uy = velocities[q, 1] + omegas[q, 2] * rx - omegas[q, 0] * rz
-                uz = velocities[q, 2] + omegas[q, 0] * ry - omegas[q, 1] * rx
-                node_us[0, k, j, i] = ux if on else 0.0
-                node_us[1, k, j, i] = uy if on else 0.0
-                node_us[2, k, j, i] = uz if on else 0.0
+                wx = omegas[q, 0]
+                wy = omegas[q, 1]
+                wz = omegas[q, 2]
+                ux = velocities[q, 0] + wy * rz - wz * ry
+                uy = velocities[q, 1] + wz * rx0 - wx * rz
+                uz = velocities[q, 2] + wx * ry - wy * rx0
+                for t in range(seg_len[s]):
+                    node_us[0, k, j, i0 + t] = ux
+                    node_us[1, k, j, i0 + t] = uy + wz * t
+                    node_us[2, k, j, i0 + t] = uz - wy * t
     flat = node_us.reshape(3, nz * ny * nx)
     for w in prange(n_shared):
         c = cov_shared[w]
@@ -1939,6 +1949,7 @@ class IMBCoupling:
         self.cov_mom = np.zeros((3, ncap))
         self.cov_index.fill(-1)
         self.node_b.fill(0.0)
+        self.node_us.fill(0.0)
         self.row_cov.fill(0)
         self.node_owner.fill(UNCOVERED_NODE)
         self.n_cov = 0
@@ -1990,6 +2001,7 @@ class IMBCoupling:
     def _alloc_segments(self, capacity: int) -> None:
         self.seg_i0 = np.zeros(capacity, dtype=np.int32)
         self.seg_len = np.zeros(capacity, dtype=np.int32)
+        self.seg_owner = np.zeros(capacity, dtype=np.int64)
         self.seg_e0 = np.zeros(capacity, dtype=np.int64)
         self.seg_b0 = np.zeros(capacity, dtype=np.int64)
         self.seg_slot = np.zeros(capacity, dtype=np.int64)
@@ -2001,8 +2013,8 @@ class IMBCoupling:
         while True:
             n = build_row_segments(self._slot_order, self.offsets, self.counts,
                                    self.entry_ijk, ny, self.row_seg_start, self.seg_i0,
-                                   self.seg_len, self.seg_e0, self.seg_b0, self.seg_slot,
-                                   self.part_seg_start, self.part_ijk)
+                                   self.seg_len, self.seg_owner, self.seg_e0, self.seg_b0,
+                                   self.seg_slot, self.part_seg_start, self.part_ijk)
             if n <= self.seg_len.size:
                 self.n_seg = int(n)
                 return
@@ -2024,9 +2036,9 @@ class IMBCoupling:
             self.offsets, self.counts, self.entry_node, self.entry_cov,
             self.cov_index.reshape(-1), self.cov_node, self.n_cov, self.cov_start,
             self.cov_entry, self.cov_cursor, self.node_b.reshape(-1),
-            self.row_cov.reshape(-1), nx, self.node_owner.reshape(-1), self.cov_shared)
-        if self.kernel_code == 0:
-            self._build_segments()
+            self.row_cov.reshape(-1), nx, self.node_owner.reshape(-1), self.cov_shared,
+            self.node_us.reshape(3, -1))
+        self._build_segments()
         self.solid_fraction_time_s += time.perf_counter() - t0
         self._update_state()
 
@@ -2040,13 +2052,14 @@ class IMBCoupling:
                          self.entry_cov, self.cov_start, self.cov_entry, self.entry_eps,
                          self.tau, self.weighting_code, self.cov_shared, self.n_shared,
                          self.cov_bsum, self.entry_b, self.node_b.reshape(-1))
-            if self.kernel_code == 0:
+            if self.kernel_code == 0:  # the rows kernel reads them
                 segment_weights(self.n_seg, self.seg_e0, self.seg_len, self.seg_b0,
                                 self.entry_b, self.seg_b)
-        node_solid_velocity(self.node_owner, self.row_cov, self.positions, self.velocities,
-                            self.omegas, px, py, pz, self.cov_shared, self.n_shared,
-                            self.cov_start, self.cov_entry, self.entry_owner, self.entry_b,
-                            self.entry_ijk, self.entry_node, self.node_us)
+        node_solid_velocity(self.row_seg_start, self.seg_i0, self.seg_len, self.seg_owner,
+                            self.positions, self.velocities, self.omegas, self.shape[2],
+                            px, py, pz, self.cov_shared, self.n_shared, self.cov_start,
+                            self.cov_entry, self.entry_owner, self.entry_b, self.entry_ijk,
+                            self.entry_node, self.node_us)
         if self.kernel_code == 1:  # the fused kernel reads u_s by covered index
             flat = self.node_us.reshape(3, -1)
             nodes = self.cov_node[:self.n_cov]
