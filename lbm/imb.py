@@ -1957,8 +1957,8 @@ class IMBCoupling:
         self.torque = np.zeros((n, 3))
         # a sphere meets each of the side^2 rows of its box in one run, two where the
         # run wraps round a periodic x face; build_row_segments reports it if more
-        side = caps ** (1.0 / 3.0)
-        self._alloc_segments(int(np.rint(2.0 * side * side).sum()))
+        side = np.array([footprint_width(r) for r in radii], dtype=np.int64)
+        self._alloc_segments(int(2 * (side * side).sum()))
         self.n_seg = 0
         self.seg_b = np.zeros(total)
         self.part_seg_start = np.zeros(n + 1, dtype=np.int64)
