@@ -218,6 +218,9 @@ class CoupledSimulation:
         self._hydro_force = np.zeros((self.particles.n, 3))
         self._hydro_torque = np.zeros((self.particles.n, 3))
         self._last_good: dict[str, Any] | None = None
+        #: The buffer the first fluid step after a good health check writes into instead
+        #: of the one holding the good state (:meth:`_remember_good`).
+        self._spare_f: np.ndarray | None = None
 
     # ------------------------------------------------------------------ checks
     def _check_supported(self) -> None:
@@ -499,6 +502,7 @@ class CoupledSimulation:
         if self.imb is None:
             t0 = time.perf_counter()
             fl.step(1)
+            self._keep_good_buffer()
             self.timings["lbm"] += time.perf_counter() - t0
             return
         dx = self.units.dx_m
@@ -509,6 +513,7 @@ class CoupledSimulation:
         t1 = time.perf_counter()
         self.imb.step(fl.f, fl.f_next, self._g_lattice)
         fl.swap()
+        self._keep_good_buffer()
         t2 = time.perf_counter()
         _, self._hydro_force, self._hydro_torque = self.imb.forces_si(
             dx, dt, self.units.rho_kg_m3)
@@ -575,17 +580,34 @@ class CoupledSimulation:
                             f"mach_limit {limit:g}; use a smaller dt or a weaker forcing")
         return None
 
+    def _keep_good_buffer(self) -> None:
+        """After the first fluid step since a good health check: the buffer the next step
+        would write into holds the good state, so give the fluid the spare one instead."""
+        if self._spare_f is not None:
+            self.fluid.f_next = self._spare_f
+            self._spare_f = None
+
     def _remember_good(self) -> None:
+        """Keep the current state as the last good one (written as the checkpoint if the
+        run stops).
+
+        The fluid populations are not copied: the good state stays in the buffer that
+        holds it, and the next fluid step's swap is followed by handing the fluid a spare
+        buffer to write into (:meth:`_keep_good_buffer`), the previous good one.  Three
+        population buffers rotate, as many as the copy needed; the 35 MB copy of the
+        fracture scene cost 3-4 ms per health check.
+        """
         state: dict[str, Any] = {"step": self.step}
         if self.fluid is not None:
-            # reuse the previous copy's buffer: a fresh 35 MB array every health check
-            # (fracture scene) cost its allocation and page faults on top of the copy
+            from lbm.solver import aligned_empty
+
+            cur = self.fluid.f
             old = (self._last_good or {}).get("f")
-            if old is not None and old.shape == self.fluid.f.shape:
-                np.copyto(old, self.fluid.f)
-                state["f"] = old
-            else:
-                state["f"] = self.fluid.f.copy()
+            if old is not cur:  # else no step since the last call: the spare is pending
+                reusable = (old is not None and old.shape == cur.shape
+                            and old.dtype == cur.dtype)
+                self._spare_f = old if reusable else aligned_empty(cur.shape, cur.dtype)
+            state["f"] = cur
         if self.dem is not None and self.particles.n:
             pos, vel, om = self._dem_state()
             state.update(positions_m=pos, velocities_m_s=vel, omega_rad_s=om)

@@ -155,6 +155,16 @@ def test_blow_up_stops_with_step_and_keeps_data(tmp_path):
     ck = read_checkpoint(err.checkpoint)
     assert ck.step == err.step - 2  # the last health check that passed
     assert np.isfinite(ck.arrays["f"]).all()
+    # the kept state is the one of that step, not a later one written over it (the good
+    # state is held in a rotating buffer, not copied): the same run stopped there
+    # (or the initial state, when the run stopped at the first check after it)
+    with CoupledSimulation(scene, tmp_path / "ref", progress=False) as ref:
+        if ck.step:
+            ref.n_steps = ck.step
+            ref.run()
+        else:
+            ref.build()
+        np.testing.assert_array_equal(ck.arrays["f"], ref.fluid.f)
     with open_results(tmp_path / "results.h5") as f:
         assert f.attrs["status"].startswith("stopped:")
         assert f["fields/rho"].shape[0] >= 1  # data written before the stop is kept

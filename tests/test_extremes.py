@@ -217,6 +217,18 @@ def test_transient_overshoot_stopped_by_guard(tmp_path):
     assert ck.step == exc.step - 1
     for arr in ck.arrays.values():
         assert np.isfinite(arr).all()
+    # a check every step rotates the good-state buffer every step: the kept populations
+    # and particles are those of step ck.step, as the same run stopped there gives them
+    # (LIGGGHTS and the kernels are deterministic in one process)
+    if ck.step > 0:
+        from coupling.driver import CoupledSimulation
+
+        short = dict(d, run={"seconds": ck.step * DT_LBM_S})
+        with CoupledSimulation(scene_from_dict(short), tmp_path / "ref", progress=False,
+                               health_interval=1) as ref:
+            assert ref.run().steps == ck.step
+            np.testing.assert_array_equal(ck.arrays["f"], ref.fluid.f)
+            np.testing.assert_array_equal(ck.arrays["positions_m"], ref.dem.positions_by_id())
     with open_results(tmp_path / "results.h5") as h5:
         assert h5.attrs["status"].startswith("stopped:")
         assert h5.attrs["status"].endswith(f"at step {exc.step}")
