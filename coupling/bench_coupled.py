@@ -24,11 +24,14 @@ For every scene it reports, measured in the same process, the two targets of iss
 for ``fracture_35``): the Python orchestration share of the wall time (target <= 5 %) and the
 coupled step relative to the plain LBM step of the same lattice (:class:`lbm.solver.LBMSolver`,
 same shape, periodicity, solid voxel mask of the rock, body force, dtype and tau; target
-<= 2.5x).  The plain step is timed (``max(--steps, 20)`` steps) right after each repeat
-of the full variant, and ``coupled_over_lbm`` is the median of the per-repeat ratios
-(``coupled_over_lbm_repeats``): on a shared machine whose speed drifts by tens of
-percent within minutes, a plain step timed minutes away from the coupled one moved the
-ratio between 3.1 and 6.2 over four runs of the same code.  Every number is the median
+<= 2.5x).  The plain step is timed (``max(--steps, 50)`` steps) right before and right
+after each repeat of the full variant, the pair's mean is that repeat's plain step
+(``plain_lbm_step_ms_before_after``), and ``coupled_over_lbm`` is the median of the
+per-repeat ratios (``coupled_over_lbm_repeats``): on a shared machine whose speed drifts
+by tens of percent within minutes, a plain step timed minutes away from the coupled one
+moved the ratio between 3.1 and 6.2 over four runs of the same code, and 20 plain steps
+timed only after each repeat gave per-repeat ratios of 1.41-3.25 within one run.  Every
+number is the median
 of ``--repeats``
 pairs of runs of ``--steps`` and ``3 --steps`` coupled steps after one warm-up run (numba
 compilation, caches); the per-step costs are the differences, so that one-off setup
@@ -53,14 +56,17 @@ from typing import Any
 #: Targets of issue 7 for the fracture scene at 35 %.
 ORCHESTRATION_TARGET = 0.05
 COUPLED_OVER_LBM_TARGET = 2.5
+#: Fewest plain LBM steps timed on each side of a repeat (~0.1 s at the fracture lattice;
+#: 20 steps, ~50 ms, sampled the machine's drifting speed too briefly).
+PLAIN_MIN_STEPS = 50
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
     parser.add_argument("--steps", type=int, default=20,
                         help="coupled steps per timed run (default 20)")
-    parser.add_argument("--repeats", type=int, default=3,
-                        help="timed runs per variant; medians are reported (default 3)")
+    parser.add_argument("--repeats", type=int, default=5,
+                        help="timed runs per variant; medians are reported (default 5)")
     parser.add_argument("--scenes", default="default,fracture_35",
                         help="comma-separated scenes: default, fracture_35, fracture_box_35 "
                              "(default: default,fracture_35)")
@@ -254,17 +260,21 @@ def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, An
     warm["run"] = {"seconds": 2 * scene.derived.step_dt_s}
     _time_run(warm, work / f"{name}_warm")
     plain = _plain_solver(vs["full"])
-    plain_steps = max(steps, 20)
-    plain_s, ratios = [], []
+    plain_steps = max(steps, PLAIN_MIN_STEPS)
+    plain_s, plain_pairs, ratios = [], [], []
     for vname in vs:
         walls, parts_runs, probes = [], [], []
         for r in range(repeats):
+            if vname == "full":  # the plain step on both sides of the pair of runs
+                before = _time_plain(plain, plain_steps)
             short = _time_run(vs[vname], work / f"{name}_{vname}_{r}_short")
             long = _time_run(vs_long[vname], work / f"{name}_{vname}_{r}_long",
                              wall_probe_steps=min(steps, 10) if vname == "full" else 0)
             wall_s, parts_s = _steady_per_step(short, long)
-            if vname == "full":  # the plain step right after, in the same machine state
-                plain_s.append(_time_plain(plain, plain_steps))
+            if vname == "full":
+                after = _time_plain(plain, plain_steps)
+                plain_pairs.append((before, after))
+                plain_s.append(0.5 * (before + after))
                 ratios.append(wall_s / plain_s[-1])
             walls.append(wall_s)
             parts_runs.append(parts_s)
@@ -300,6 +310,9 @@ def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, An
     result["plain_lbm_step_ms"] = 1e3 * statistics.median(plain_s)
     result["coupled_over_lbm"] = statistics.median(ratios)
     result["coupled_over_lbm_repeats"] = ratios
+    result["plain_lbm_step_ms_before_after"] = [[1e3 * a, 1e3 * b] for a, b in plain_pairs]
+    result["coupled_step_ms_repeats"] = [r * p * 1e3 for r, p in zip(ratios, plain_s,
+                                                                     strict=True)]
     result["orchestration_share"] = shares.get("orchestration", 0.0)
     result["non_kernel_share_upper"] = sum(shares.get(k, 0.0)
                                            for k in ("orchestration", "output", "health"))

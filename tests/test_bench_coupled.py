@@ -65,8 +65,9 @@ def test_plain_lbm_reference_has_the_rock_mask(monkeypatch):
 
 
 def test_bench_fracture_35_runs(tmp_path):
-    """The bench's own run length (20 and 60 coupled steps) and repeats (3, medians) of
-    every variant: per-part costs and both target ratios present."""
+    """The bench's own run length (20 and 60 coupled steps), 3 repeats (medians; the
+    command's default is 5) of every variant: per-part costs and both target ratios
+    present, the plain step timed on both sides of every repeat."""
     # with runs of 2 / 6 and 6 / 18 steps the one-off costs that the difference of the two
     # runs cancels varied by more than the ~0.2 ms per step orchestration, whose share
     # then came out negative (-0.14, -0.08); with 20 / 60 steps but a single repeat a
@@ -77,3 +78,10 @@ def test_bench_fracture_35_runs(tmp_path):
     assert r["particles"] == 301 and r["nodes_xyz"] == [80, 80, 46]
     assert 0.0 <= r["orchestration_share"] < 1.0 and r["coupled_over_lbm"] > 0.0
     assert "saving_pct" in r["variants"]["em_off"]
+    pairs = r["plain_lbm_step_ms_before_after"]
+    assert len(pairs) == 3 and all(a > 0.0 and b > 0.0 for a, b in pairs)
+    assert len(r["coupled_step_ms_repeats"]) == 3
+    for ratio, coupled, (a, b) in zip(r["coupled_over_lbm_repeats"],
+                                      r["coupled_step_ms_repeats"], pairs, strict=True):
+        assert np.isclose(ratio, coupled / (0.5 * (a + b)), rtol=1e-12)
+    assert r["coupled_over_lbm"] == float(np.median(r["coupled_over_lbm_repeats"]))
