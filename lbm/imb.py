@@ -31,11 +31,11 @@ Data structures (all flat arrays, so the per-step work scales with covered nodes
 * dense fields on the grid: ``node_b[z, y, x]`` (sum of B, 0 where uncovered),
   ``node_us[3, z, y, x]`` (the B-weighted solid velocity including rotation,
   ``v + omega x r``, at covered nodes; :attr:`IMBCoupling.cov_us` lists it by covered
-  index; 0 at the other nodes), ``node_mom[3, z, y, x]`` (kept by the ``rows`` kernel
-  only when asked, ``record_momentum``), ``node_owner[z, y, x]`` (int32: the particle at
-  single-owner nodes, :data:`SHARED_NODE` or :data:`UNCOVERED_NODE`; for inspection, no
-  step kernel reads it) and the row flags
-  ``row_cov[z, y]`` (1 where an x row holds a covered node);
+  index; 0 at the other nodes), ``node_mom[3, z, y, x]`` (kept, and allocated, by the
+  ``rows`` kernel only when asked, ``record_momentum``), ``node_owner[z, y, x]`` (int32:
+  the particle at single-owner nodes, :data:`SHARED_NODE` or :data:`UNCOVERED_NODE`; for
+  inspection, no step kernel reads it) and the row flags ``row_cov[z, y]`` (1 where an x
+  row holds a covered node);
 * the footprints cut into x-row *segments* (:func:`build_row_segments`, rebuilt with
   the covered list): by row ``row_seg_start[nz * ny + 1]`` with ``seg_i0``,
   ``seg_len``, ``seg_e0`` (first entry), ``seg_b0`` / ``seg_b`` (their B_d copied in
@@ -1850,7 +1850,8 @@ class IMBCoupling:
         #: uncovered), solid velocity, and ``sum_i Omega_i^s c_i`` of the last step.
         self.node_b = np.zeros(self.shape)
         self.node_us = np.zeros((3,) + self.shape)
-        self.node_mom = np.zeros((3,) + self.shape)
+        # the rows kernel writes it only when recording (50 MB at 128^3 otherwise unused)
+        self.node_mom = np.zeros((3,) + (self.shape if self.record_momentum else (1, 1, 1)))
         self.row_cov = np.zeros((nz, ny), dtype=np.uint8)
         #: The footprints' x-row segments by row (:func:`build_row_segments`).
         self.row_seg_start = np.zeros(nz * ny + 1, dtype=np.int64)

@@ -580,6 +580,13 @@ def test_momentum_exchange_needs_recording():
     cp.step(f, np.empty_like(f))
     with pytest.raises(RuntimeError, match="record_momentum=True"):
         cp.momentum_exchange()
+    assert cp.node_mom.size == 3  # no grid-sized array for a record nobody keeps
+    rec = imb.IMBCoupling(SHAPE, 0.9, subcells=4, record_momentum=True)
+    rec.set_particles([[4.0, 4.0, 3.5]], [1.5])
+    rec.step(f, np.empty_like(f))
+    assert rec.node_mom.shape == (3,) + SHAPE and rec.momentum_exchange().shape[0] == 3
+    # the record does not change the step: same forces either way
+    np.testing.assert_array_equal(rec.force, cp.force)
     with pytest.raises(TypeError, match="record_momentum must be True or False"):
         imb.IMBCoupling(SHAPE, 0.9, record_momentum="yes")
 
