@@ -31,11 +31,10 @@ per-repeat ratios (``coupled_over_lbm_repeats``): on a shared machine whose spee
 by tens of percent within minutes, a plain step timed minutes away from the coupled one
 moved the ratio between 3.1 and 6.2 over four runs of the same code, and 20 plain steps
 timed only after each repeat gave per-repeat ratios of 1.41-3.25 within one run.  Every
-number is the median
-of ``--repeats``
-pairs of runs of ``--steps`` and ``3 --steps`` coupled steps after one warm-up run (numba
-compilation, caches); the per-step costs are the differences, so that one-off setup
-costs (LIGGGHTS ``run 0``, the first footprint mapping) do not count.
+number is the median of ``--repeats`` pairs of runs of ``--steps`` and ``3 --steps``
+coupled steps after one warm-up run (numba compilation, caches); the per-step costs are
+the differences, so that one-off setup costs (LIGGGHTS ``run 0``, the first footprint
+mapping) do not count.
 """
 
 from __future__ import annotations
