@@ -23,7 +23,9 @@ Data structures (all flat arrays, so the per-step work scales with covered nodes
   per re-map, so the per-step kernels do no integer division);
 * the covered-node list ``cov_node[:n_cov]`` (unique flat node indices) with per-node
   ``cov_bsum`` (sum of B_d, clipped to 1) and ``cov_mom[3, :]`` (``sum_i Omega_i^s c_i``);
-  ``cov_shared[:n_shared]``, the covered indices of the nodes several particles share;
+  ``cov_shared[:n_shared]``, the covered indices of the nodes several particles share,
+  whose entries' particles and weights are also copied contiguously, ``sh_start``,
+  ``sh_owner``, ``sh_b``, ``sh_ijk``, ``sh_node`` (:func:`build_shared_table`);
 * the grid map ``cov_index[z, y, x]`` (int32): the node's covered index or -1, which is
   also the flag that sends uncovered nodes down the plain BGK path of the fused kernel;
 * the node -> entries table ``cov_start`` / ``cov_entry`` (so the per-node solid state
@@ -724,20 +726,56 @@ def _entry_velocity(e, p, entry_ijk, positions, velocities, omegas, nx, ny, nz, 
     return ux, uy, uz
 
 
+@njit(cache=True)
+def build_shared_table(cov_shared, n_shared, cov_start, cov_entry, entry_owner, entry_b,
+                       entry_ijk, entry_node, sh_start, sh_owner, sh_b, sh_ijk, sh_node):
+    """Copy what the solid velocity of the shared nodes needs into contiguous arrays, after
+    :func:`node_weights` (serial, O(entries of shared nodes)).
+
+    Shared node ``w`` (``cov_shared[w]``) has the entries ``sh_start[w] : sh_start[w + 1]``
+    with their particle ``sh_owner`` and weight ``sh_b`` (the ``entry_b`` of
+    :func:`node_weights`), and the node's ``sh_ijk[:, w]`` and flat ``sh_node[w]``: the
+    per-step pass then streams these instead of gathering them from the entry slots (a
+    cache miss per entry array and entry).
+    """
+    t = 0
+    for w in range(n_shared):
+        c = cov_shared[w]
+        sh_start[w] = t
+        e0 = cov_entry[cov_start[c]]
+        sh_node[w] = entry_node[e0]
+        sh_ijk[0, w] = entry_ijk[0, e0]
+        sh_ijk[1, w] = entry_ijk[1, e0]
+        sh_ijk[2, w] = entry_ijk[2, e0]
+        for u in range(cov_start[c], cov_start[c + 1]):
+            e = cov_entry[u]
+            sh_owner[t] = entry_owner[e]
+            sh_b[t] = entry_b[e]
+            t += 1
+    sh_start[n_shared] = t
+
+
 @njit(cache=True, inline="always")
-def _shared_node_velocity(t0, t1, cov_entry, entry_owner, entry_b, entry_ijk, positions,
-                          velocities, omegas, nx, ny, nz, px, py, pz):
-    """``(sum_d B_d, sum_d B_d u_d / sum_d B_d)`` over the entries ``cov_entry[t0:t1]``
-    of one shared node, with the B_d already in ``entry_b``."""
+def _shared_node_velocity(w, sh_start, sh_owner, sh_b, sh_ijk, positions, velocities,
+                          omegas, nx, ny, nz, px, py, pz):
+    """``(sum_d B_d, sum_d B_d u_d / sum_d B_d)`` over the entries of shared node ``w`` of
+    :func:`build_shared_table`, ``u_d = v_d + omega_d x r_d`` at the node."""
+    rx0 = sh_ijk[0, w] + 0.5
+    ry0 = sh_ijk[1, w] + 0.5
+    rz0 = sh_ijk[2, w] + 0.5
     bs = 0.0
     sx = 0.0
     sy = 0.0
     sz = 0.0
-    for t in range(t0, t1):
-        e = cov_entry[t]
-        b = entry_b[e]
-        ux, uy, uz = _entry_velocity(e, entry_owner[e], entry_ijk, positions, velocities,
-                                     omegas, nx, ny, nz, px, py, pz)
+    for t in range(sh_start[w], sh_start[w + 1]):
+        p = sh_owner[t]
+        b = sh_b[t]
+        rx = _min_image(rx0 - positions[p, 0], nx, px)
+        ry = _min_image(ry0 - positions[p, 1], ny, py)
+        rz = _min_image(rz0 - positions[p, 2], nz, pz)
+        ux = velocities[p, 0] + omegas[p, 1] * rz - omegas[p, 2] * ry
+        uy = velocities[p, 1] + omegas[p, 2] * rx - omegas[p, 0] * rz
+        uz = velocities[p, 2] + omegas[p, 0] * ry - omegas[p, 1] * rx
         bs += b
         sx += b * ux
         sy += b * uy
@@ -822,8 +860,8 @@ def node_weights(order, offsets, counts, entry_node, entry_cov, cov_start, cov_e
 
 @njit(cache=True, parallel=True)
 def node_solid_velocity(row_seg_start, seg_i0, seg_len, seg_owner, positions, velocities,
-                        omegas, nx, px, py, pz, cov_shared, n_shared, cov_start, cov_entry,
-                        entry_owner, entry_b, entry_ijk, entry_node, node_us):
+                        omegas, nx, px, py, pz, n_shared, sh_start, sh_owner, sh_b, sh_ijk,
+                        sh_node, node_us):
     """Solid velocity u_s of Eq. 14 at every covered node, from the particles' state.
 
     ``u_s = v_d + omega_d x r`` at a node only particle ``d`` covers, and the B-weighted
@@ -835,9 +873,11 @@ def node_solid_velocity(row_seg_start, seg_i0, seg_len, seg_owner, positions, ve
     By row segments (:func:`build_row_segments`), rows in memory order (prange over z):
     along a segment ``r = (rx0 + t, ry, rz)``, so ``u_s`` is a constant in x and linear in
     y and z, computed once per segment and stored in a contiguous run.  The shared nodes
-    (written by each of their segments in turn) are then set over ``cov_shared`` (at a
-    shared node ``entry_b`` may be the clipped ``B_d / sum``: the weighted mean does not
-    depend on a common factor).  Before, a branch-free loop over every node of the
+    (written by each of their segments in turn) are then set from the contiguous copy of
+    their entries' particles and weights (:func:`build_shared_table`; at a shared node the
+    weight may be the clipped ``B_d / sum``: the weighted mean does not depend on a common
+    factor): gathered from the entry slots, the 3249 shared nodes of fracture_35 took
+    0.13-0.17 ms of the pass.  Before, a branch-free loop over every node of the
     covered rows read the particle from a node-owner map and its state from the particle
     table; the segments take 0.39 against 0.62 ms on the fracture_35 lattice (243 k nodes
     in covered rows, 116 k covered, 20 k segments) and 3.85 against 5.09 ms at 128^3 with
@@ -848,12 +888,8 @@ def node_solid_velocity(row_seg_start, seg_i0, seg_len, seg_owner, positions, ve
     row_seg_start, seg_i0, seg_len, seg_owner : the footprints' row segments.
     positions, velocities, omegas : (n, 3) float64, lattice units.
     nx : int, grid size along x; px, py, pz : bool, periodic axes.
-    cov_shared, n_shared : the shared covered nodes (:func:`build_covered`).
-    cov_start, cov_entry : the node -> entries table (:func:`build_covered`).
-    entry_owner : (offsets[-1],) int64, the particle of each entry slot.
-    entry_b : (offsets[-1],) float64, B_d from :func:`node_weights`.
-    entry_ijk : (3, offsets[-1]) int32, node coordinates (:func:`entry_coordinates`).
-    entry_node : (offsets[-1],) int64, flat node of each entry.
+    n_shared : the number of shared covered nodes (:func:`build_covered`).
+    sh_start, sh_owner, sh_b, sh_ijk, sh_node : their entries (:func:`build_shared_table`).
     node_us : (3, nz, ny, nx) float64, output at the covered nodes; the others are not
         touched (:func:`build_covered` zeroes the nodes a re-map uncovers).
     """
@@ -879,12 +915,9 @@ def node_solid_velocity(row_seg_start, seg_i0, seg_len, seg_owner, positions, ve
                     node_us[2, k, j, i0 + t] = uz - wy * t
     flat = node_us.reshape(3, nz * ny * nx)
     for w in prange(n_shared):
-        c = cov_shared[w]
-        t0 = cov_start[c]
-        _, sx, sy, sz = _shared_node_velocity(t0, cov_start[c + 1], cov_entry, entry_owner,
-                                              entry_b, entry_ijk, positions, velocities,
-                                              omegas, nx, ny, nz, px, py, pz)
-        node = entry_node[cov_entry[t0]]
+        _, sx, sy, sz = _shared_node_velocity(w, sh_start, sh_owner, sh_b, sh_ijk, positions,
+                                              velocities, omegas, nx, ny, nz, px, py, pz)
+        node = sh_node[w]
         flat[0, node] = sx
         flat[1, node] = sy
         flat[2, node] = sz
@@ -1944,6 +1977,12 @@ class IMBCoupling:
         self.cov_node = np.zeros(ncap, dtype=np.int64)
         self.cov_bsum = np.zeros(ncap)
         self.cov_shared = np.zeros(ncap, dtype=np.int64)
+        #: The shared nodes' entries, contiguous (:meth:`_build_shared_table`).
+        self.sh_start = np.zeros(1, dtype=np.int64)
+        self.sh_owner = np.zeros(0, dtype=np.int64)
+        self.sh_b = np.zeros(0)
+        self.sh_ijk = np.zeros((3, 0), dtype=np.int32)
+        self.sh_node = np.zeros(0, dtype=np.int64)
         #: ``cov_us`` kept for the ``fused`` kernel (filled by :meth:`_update_state`).
         self._cov_us = np.zeros((3, ncap))
         self.n_shared = 0
@@ -2043,6 +2082,23 @@ class IMBCoupling:
         self.solid_fraction_time_s += time.perf_counter() - t0
         self._update_state()
 
+    def _build_shared_table(self) -> None:
+        """The shared nodes' entries in contiguous arrays (:func:`build_shared_table`),
+        regrown when a re-map shares more nodes or entries than they hold."""
+        n = self.n_shared
+        shared = self.cov_shared[:n]
+        m = int((self.cov_start[shared + 1] - self.cov_start[shared]).sum()) if n else 0
+        if self.sh_start.size < n + 1:
+            self.sh_start = np.zeros(n + 1 + n // 2, dtype=np.int64)
+            self.sh_ijk = np.zeros((3, n + n // 2), dtype=np.int32)
+            self.sh_node = np.zeros(n + n // 2, dtype=np.int64)
+        if self.sh_owner.size < m:
+            self.sh_owner = np.zeros(m + m // 2, dtype=np.int64)
+            self.sh_b = np.zeros(m + m // 2)
+        build_shared_table(self.cov_shared, n, self.cov_start, self.cov_entry,
+                           self.entry_owner, self.entry_b, self.entry_ijk, self.entry_node,
+                           self.sh_start, self.sh_owner, self.sh_b, self.sh_ijk, self.sh_node)
+
     def _update_state(self, velocities_only: bool = False) -> None:
         """Node B (:func:`node_weights`, unless ``velocities_only``: no footprint changed
         since the last call) and the solid velocity (:func:`node_solid_velocity`)."""
@@ -2056,11 +2112,11 @@ class IMBCoupling:
             if self.kernel_code == 0:  # the rows kernel reads them
                 segment_weights(self.n_seg, self.seg_e0, self.seg_len, self.seg_b0,
                                 self.entry_b, self.seg_b)
+            self._build_shared_table()
         node_solid_velocity(self.row_seg_start, self.seg_i0, self.seg_len, self.seg_owner,
                             self.positions, self.velocities, self.omegas, self.shape[2],
-                            px, py, pz, self.cov_shared, self.n_shared, self.cov_start,
-                            self.cov_entry, self.entry_owner, self.entry_b, self.entry_ijk,
-                            self.entry_node, self.node_us)
+                            px, py, pz, self.n_shared, self.sh_start, self.sh_owner,
+                            self.sh_b, self.sh_ijk, self.sh_node, self.node_us)
         if self.kernel_code == 1:  # the fused kernel reads u_s by covered index
             flat = self.node_us.reshape(3, -1)
             nodes = self.cov_node[:self.n_cov]

@@ -110,6 +110,32 @@ def test_velocity_only_update_equals_full_state(weighting):
     assert np.abs(got_node).max() > 0.0
 
 
+def test_shared_nodes_follow_remaps():
+    """Two rotating spheres driven together by re-maps: the nodes they share appear and
+    grow in number (the contiguous shared-node table regrows); u_s at every covered node
+    stays the reference's B-weighted mean, shared nodes included."""
+    radii = np.array([2.2, 1.8])
+    vel = np.array([[0.01, -0.02, 0.005], [-0.015, 0.01, 0.02]])
+    omg = np.array([[0.01, 0.02, -0.03], [-0.02, 0.01, 0.015]])
+    cp = imb.IMBCoupling(SHAPE, 0.7, subcells=4)
+    counts = []
+    for gap in (1.0, 0.4, -0.3, -1.0, -1.8):  # centre distance minus the radii sum
+        pos = np.array([[6.1, 6.3, 6.2], [6.1 + radii.sum() + gap, 6.6, 6.0]])
+        if not counts:
+            cp.set_particles(pos, radii, vel, omg)
+        else:
+            assert cp.update_particles(pos, vel, omg) > 0  # tolerance 0: a re-map
+        counts.append(cp.n_shared)
+        feps = [_dense(cp, p, cp.entry_eps) for p in range(2)]
+        _, us, _ = imb.node_solid_state_reference(feps, cp.positions, vel, omg, SHAPE,
+                                                  cp.periodic, 0.7, cp.weighting)
+        got = np.zeros((3, cp.cov_index.size))
+        got[:, cp.cov_node[:cp.n_cov]] = cp.cov_us[:, :cp.n_cov]
+        # same arithmetic in another order (reference in NumPy): round-off only
+        np.testing.assert_allclose(got.reshape(us.shape), us, rtol=RTOL, atol=1e-15)
+    assert counts[0] == 0 and counts[-1] > counts[2] > 0, counts
+
+
 @pytest.mark.parametrize("operator", imb.OPERATORS)
 @pytest.mark.parametrize("periodic", [(True, True, True), (False, True, False)])
 def test_stream_collide_matches_reference(operator, periodic):
