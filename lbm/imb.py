@@ -715,11 +715,12 @@ def _min_image(d: float, n: int, periodic: bool) -> float:
 
 
 @njit(cache=True, inline="always")
-def _entry_velocity(e, p, entry_ijk, positions, velocities, omegas, nx, ny, nz, px, py, pz):
-    """Solid velocity ``v_p + omega_p x r`` at the node of entry ``e`` (Eq. 14's u_s)."""
-    rx = _min_image(entry_ijk[0, e] + 0.5 - positions[p, 0], nx, px)
-    ry = _min_image(entry_ijk[1, e] + 0.5 - positions[p, 1], ny, py)
-    rz = _min_image(entry_ijk[2, e] + 0.5 - positions[p, 2], nz, pz)
+def _node_velocity(cx, cy, cz, p, positions, velocities, omegas, nx, ny, nz, px, py, pz):
+    """Solid velocity ``v_p + omega_p x r`` of particle ``p`` at the node centre
+    ``(cx, cy, cz)`` (Eq. 14's u_s; ``r`` the minimum image of centre minus particle)."""
+    rx = _min_image(cx - positions[p, 0], nx, px)
+    ry = _min_image(cy - positions[p, 1], ny, py)
+    rz = _min_image(cz - positions[p, 2], nz, pz)
     ux = velocities[p, 0] + omegas[p, 1] * rz - omegas[p, 2] * ry
     uy = velocities[p, 1] + omegas[p, 2] * rx - omegas[p, 0] * rz
     uz = velocities[p, 2] + omegas[p, 0] * ry - omegas[p, 1] * rx
@@ -760,7 +761,7 @@ def _shared_node_velocity(w, sh_start, sh_owner, sh_b, sh_ijk, positions, veloci
                           omegas, nx, ny, nz, px, py, pz):
     """``(sum_d B_d, sum_d B_d u_d / sum_d B_d)`` over the entries of shared node ``w`` of
     :func:`build_shared_table`, ``u_d = v_d + omega_d x r_d`` at the node."""
-    rx0 = sh_ijk[0, w] + 0.5
+    rx0 = sh_ijk[0, w] + 0.5  # the node centre
     ry0 = sh_ijk[1, w] + 0.5
     rz0 = sh_ijk[2, w] + 0.5
     bs = 0.0
@@ -768,14 +769,9 @@ def _shared_node_velocity(w, sh_start, sh_owner, sh_b, sh_ijk, positions, veloci
     sy = 0.0
     sz = 0.0
     for t in range(sh_start[w], sh_start[w + 1]):
-        p = sh_owner[t]
         b = sh_b[t]
-        rx = _min_image(rx0 - positions[p, 0], nx, px)
-        ry = _min_image(ry0 - positions[p, 1], ny, py)
-        rz = _min_image(rz0 - positions[p, 2], nz, pz)
-        ux = velocities[p, 0] + omegas[p, 1] * rz - omegas[p, 2] * ry
-        uy = velocities[p, 1] + omegas[p, 2] * rx - omegas[p, 0] * rz
-        uz = velocities[p, 2] + omegas[p, 0] * ry - omegas[p, 1] * rx
+        ux, uy, uz = _node_velocity(rx0, ry0, rz0, sh_owner[t], positions, velocities,
+                                    omegas, nx, ny, nz, px, py, pz)
         bs += b
         sx += b * ux
         sy += b * uy
