@@ -30,7 +30,11 @@ after each repeat of the full variant, the pair's mean is that repeat's plain st
 per-repeat ratios (``coupled_over_lbm_repeats``): on a shared machine whose speed drifts
 by tens of percent within minutes, a plain step timed minutes away from the coupled one
 moved the ratio between 3.1 and 6.2 over four runs of the same code, and 20 plain steps
-timed only after each repeat gave per-repeat ratios of 1.41-3.25 within one run.  Every
+timed only after each repeat gave per-repeat ratios of 1.41-3.25 within one run.  The
+relative change of the plain step across each repeat is reported
+(``plain_drift_repeats``), with the median ratio of the repeats where it stayed within
+:data:`STEADY_DRIFT` (``coupled_over_lbm_steady``, None if none did), so a run taken
+while the machine changed speed shows it; the target's verdict uses every repeat.  Every
 number is the median of ``--repeats`` pairs of runs of ``--steps`` and ``3 --steps``
 coupled steps after one warm-up run (numba compilation, caches); the per-step costs are
 the differences, so that one-off setup costs (LIGGGHTS ``run 0``, the first footprint
@@ -58,6 +62,13 @@ COUPLED_OVER_LBM_TARGET = 2.5
 #: Fewest plain LBM steps timed on each side of a repeat (~0.1 s at the fracture lattice;
 #: 20 steps, ~50 ms, sampled the machine's drifting speed too briefly).
 PLAIN_MIN_STEPS = 50
+#: Largest change of the plain step between the two sides of a repeat, relative to their
+#: mean, for the repeat to count as steady: the repeat's ratio, taken against that mean,
+#: is then within about half of it (+-7.5 %, +-0.19 at the 2.5x target) of the ratio at
+#: either side's speed.  In one run on 2026-12-15 the machine's plain step went from 5.1
+#: to 2.0 ms within one repeat (drift 0.88), and that repeat's ratio was 1.97 against
+#: 2.90-3.14 for the steady ones.
+STEADY_DRIFT = 0.15
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -236,6 +247,27 @@ def _steady_per_step(short: dict[str, Any], long: dict[str, Any]) -> tuple[float
             {k: (b.timings_s.get(k, 0.0) - a.timings_s.get(k, 0.0)) / n for k in parts})
 
 
+def steady_ratios(ratios: list[float], plain_pairs: list[tuple[float, float]],
+                  limit: float = STEADY_DRIFT) -> tuple[list[float], float | None, int]:
+    """The drift of the plain step over each repeat and the median ratio of the steady ones.
+
+    Parameters
+    ----------
+    ratios : coupled / plain step of each repeat.
+    plain_pairs : the plain step [s or ms] timed before and after each repeat.
+    limit : largest ``|after - before| / mean(before, after)`` of a steady repeat.
+
+    Returns
+    -------
+    drifts : that relative change, per repeat.
+    median : the median of the steady repeats' ratios; None when no repeat was steady.
+    n_steady : how many repeats were steady.
+    """
+    drifts = [abs(b - a) / (0.5 * (a + b)) for a, b in plain_pairs]
+    steady = [r for r, d in zip(ratios, drifts, strict=True) if d <= limit]
+    return drifts, (statistics.median(steady) if steady else None), len(steady)
+
+
 def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, Any]:
     """Per-part cost of one scene and its parts-off variants (medians over repeats).
 
@@ -312,6 +344,10 @@ def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, An
     result["plain_lbm_step_ms_before_after"] = [[1e3 * a, 1e3 * b] for a, b in plain_pairs]
     result["coupled_step_ms_repeats"] = [r * p * 1e3 for r, p in zip(ratios, plain_s,
                                                                      strict=True)]
+    drifts, steady, n_steady = steady_ratios(ratios, plain_pairs)
+    result["plain_drift_repeats"] = drifts
+    result["coupled_over_lbm_steady"] = steady
+    result["steady_repeats"] = n_steady
     result["orchestration_share"] = shares.get("orchestration", 0.0)
     result["non_kernel_share_upper"] = sum(shares.get(k, 0.0)
                                            for k in ("orchestration", "output", "health"))
@@ -355,6 +391,14 @@ def run_bench(scenes: list[str], steps: int, repeats: int) -> dict[str, Any]:
             "coupled_over_lbm": frac["coupled_over_lbm"],
             "coupled_over_lbm_target": COUPLED_OVER_LBM_TARGET,
             "coupled_over_lbm_met": frac["coupled_over_lbm"] <= COUPLED_OVER_LBM_TARGET,
+            # the same median over the repeats whose plain step held still (STEADY_DRIFT):
+            # a machine whose speed changes within a repeat makes that repeat's ratio
+            # meaningless, in either direction; the verdict above uses every repeat
+            "coupled_over_lbm_steady": frac["coupled_over_lbm_steady"],
+            "steady_repeats": frac["steady_repeats"],
+            "repeats": frac["repeats"],
+            "plain_lbm_step_ms": frac["plain_lbm_step_ms"],
+            "plain_drift_max": max(frac["plain_drift_repeats"]),
             "slowest_parts_ms_per_step": dict(sorted(
                 frac["variants"]["full"]["parts_ms_per_step"].items(),
                 key=lambda kv: -kv[1])[:3]),
@@ -391,8 +435,11 @@ def _text(result: dict[str, Any]) -> str:
             w = r["wall_sampling"]
             lines.append(f"  wall sampling: {w['saving_ms_per_step']:.3f} ms/step "
                          f"({w['saving_pct_of_step']:.1f} %)")
+        steady = r["coupled_over_lbm_steady"]
+        steady_s = "none" if steady is None else f"{steady:.2f}x"
         lines.append(f"  plain LBM {r['plain_lbm_step_ms']:.2f} ms/step; coupled/LBM "
-                     f"{r['coupled_over_lbm']:.2f}x; orchestration "
+                     f"{r['coupled_over_lbm']:.2f}x (steady repeats {r['steady_repeats']}"
+                     f"/{r['repeats']}: {steady_s}); orchestration "
                      f"{100 * r['orchestration_share']:.1f} %")
     return "\n".join(lines)
 

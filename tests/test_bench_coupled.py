@@ -85,3 +85,21 @@ def test_bench_fracture_35_runs(tmp_path):
                                       r["coupled_step_ms_repeats"], pairs, strict=True):
         assert np.isclose(ratio, coupled / (0.5 * (a + b)), rtol=1e-12)
     assert r["coupled_over_lbm"] == float(np.median(r["coupled_over_lbm_repeats"]))
+    # the bench takes the drifts from the pairs in seconds, these are in ms: equal to
+    # round-off (rtol 1e-12), so the steady set can differ only within 1e-12 of the limit
+    drifts, steady, n = bench_coupled.steady_ratios(r["coupled_over_lbm_repeats"], pairs)
+    assert np.allclose(r["plain_drift_repeats"], drifts, rtol=1e-12, atol=0.0)
+    assert r["steady_repeats"] == n and r["coupled_over_lbm_steady"] == steady
+
+
+def test_steady_ratios_leave_out_repeats_where_the_machine_changed_speed():
+    """A repeat whose plain step changed by more than STEADY_DRIFT across it is left out
+    of the steady median; no steady repeat gives None, not a number."""
+    # the run of 2026-12-15: plain before / after [ms] and the repeats' ratios
+    pairs = [(5.00, 6.42), (6.04, 5.97), (5.48, 5.83), (5.14, 1.99), (1.87, 3.16)]
+    ratios = [2.90, 2.96, 3.14, 1.97, 3.73]
+    drifts, steady, n = bench_coupled.steady_ratios(ratios, pairs)
+    assert np.allclose(drifts, [abs(b - a) / (0.5 * (a + b)) for a, b in pairs], rtol=1e-15)
+    assert n == 2 and steady == np.median([2.96, 3.14])
+    assert bench_coupled.steady_ratios(ratios, pairs, limit=1.0)[1:] == (np.median(ratios), 5)
+    assert bench_coupled.steady_ratios([2.0], [(1.0, 2.0)]) == ([2.0 / 3.0], None, 0)
