@@ -67,7 +67,7 @@ PLAIN_MIN_STEPS = 50
 #: is then within about half of it (+-7.5 %, +-0.19 at the 2.5x target) of the ratio at
 #: either side's speed.  In one run on 2026-12-15 the machine's plain step went from 5.1
 #: to 2.0 ms within one repeat (drift 0.88), and that repeat's ratio was 1.97 against
-#: 2.90-3.14 for the steady ones.
+#: 2.96 and 3.14 for the two steady ones.
 STEADY_DRIFT = 0.15
 
 
