@@ -99,7 +99,11 @@ def test_steady_ratios_leave_out_repeats_where_the_machine_changed_speed():
     pairs = [(5.00, 6.42), (6.04, 5.97), (5.48, 5.83), (5.14, 1.99), (1.87, 3.16)]
     ratios = [2.90, 2.96, 3.14, 1.97, 3.73]
     drifts, steady, n = bench_coupled.steady_ratios(ratios, pairs)
-    assert np.allclose(drifts, [abs(b - a) / (0.5 * (a + b)) for a, b in pairs], rtol=1e-15)
+    # |after - before| / mean worked by hand to 5 significant figures, hence rtol 1e-4
+    assert np.allclose(drifts, [0.24869, 0.011657, 0.061892, 0.88359, 0.51292], rtol=1e-4,
+                       atol=0.0)
+    assert [d <= bench_coupled.STEADY_DRIFT for d in drifts] == [False, True, True, False,
+                                                                 False]
     assert n == 2 and steady == np.median([2.96, 3.14])
     assert bench_coupled.steady_ratios(ratios, pairs, limit=1.0)[1:] == (np.median(ratios), 5)
     assert bench_coupled.steady_ratios([2.0], [(1.0, 2.0)]) == ([2.0 / 3.0], None, 0)

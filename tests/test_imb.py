@@ -131,7 +131,8 @@ def test_shared_nodes_follow_remaps():
                                                   cp.periodic, 0.7, cp.weighting)
         got = np.zeros((3, cp.cov_index.size))
         got[:, cp.cov_node[:cp.n_cov]] = cp.cov_us[:, :cp.n_cov]
-        # same arithmetic in another order (reference in NumPy): round-off only
+        # same arithmetic in another order (reference in NumPy): round-off only (RTOL);
+        # atol 1e-15 for components that are 0 in one and a round-off residue in the other
         np.testing.assert_allclose(got.reshape(us.shape), us, rtol=RTOL, atol=1e-15)
     assert counts[0] == 0 and counts[-1] > counts[2] > 0, counts
 
