@@ -22,18 +22,22 @@ from coupling import __version__
 #: (command words) -> (module, one-line help).
 COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
     ("run",): ("coupling.run_cli", "run a scene (the bundled default without SCENE)"),
-    ("validate", "dem"): ("coupling.dem_validation", ("DEM checks against Hertz/Johnson, "
-                                                      "the standalone binary and LAMMPS (JSON)")),
-    ("validate", "imb"): ("lbm.imb_validation", ("Zick & Homsy drag table for the IMB "
-                                                 "coupling (JSON)")),
-    ("validate", "em"): ("coupling.em_validation", "electromagnetic point-charge checks (JSON)"),
-    ("bench", "lbm"): ("lbm.bench_lbm", "LBM MLUPS against the memory-bandwidth bound (JSON)"),
-    ("bench", "imb"): ("lbm.bench_imb", ("cost of the IMB coupling against the plain LBM "
-                                         "step (JSON)")),
-    ("bench", "coupled"): ("coupling.bench_coupled", "per-part cost of coupled scenes (JSON)"),
-    ("reproduce",): ("coupling.reproduce", "reproduce the studies of Leonardi et al. (2016)"),
-    ("study", "tradeoff"): ("coupling.study_tradeoff", "speed against accuracy"),
-    ("study", "stability"): ("coupling.study_stability", "stability map at the extremes"),
+    ("validate", "dem"): ("coupling.checks.dem",
+                          ("DEM checks against Hertz/Johnson, the standalone binary and "
+                           "LAMMPS (JSON)")),
+    ("validate", "imb"): ("coupling.checks.imb",
+                          "Zick & Homsy drag table for the IMB coupling (JSON)"),
+    ("validate", "em"): ("coupling.checks.em", "electromagnetic point-charge checks (JSON)"),
+    ("bench", "lbm"): ("coupling.checks.bench_lbm",
+                       "LBM MLUPS against the memory-bandwidth bound (JSON)"),
+    ("bench", "imb"): ("coupling.checks.bench_imb",
+                       "cost of the IMB coupling against the plain LBM step (JSON)"),
+    ("bench", "coupled"): ("coupling.checks.bench_coupled",
+                           "per-part cost of coupled scenes (JSON)"),
+    ("reproduce",): ("coupling.studies.reproduce",
+                     "reproduce the studies of Leonardi et al. (2016)"),
+    ("study", "tradeoff"): ("coupling.studies.tradeoff", "speed against accuracy"),
+    ("study", "stability"): ("coupling.studies.stability", "stability map at the extremes"),
 }
 
 

@@ -18,7 +18,7 @@ The induced fields add to the applied ones, so the total is ``q_i (E + u_i x B)`
 per-particle ``E`` and ``B``.  With periodic axes the pair sums use the minimum image
 within a cutoff (at most half the shortest periodic length).  Two pair kernels compute the
 same sums: an O(N^2) loop and a cell list (used from :data:`CELL_LIST_THRESHOLD` particles
-on, where it was measured to pay; see :func:`coupling.em_validation.measure_crossover`).
+on, where it was measured to pay; see :func:`coupling.checks.em.measure_crossover`).
 The force of ``j`` on ``i`` uses ``j``'s radius, so Newton's third law holds exactly for
 non-overlapping pairs and for overlapping pairs of equal radii.
 

@@ -41,8 +41,8 @@ two cores took 45.8 s each with two threads apiece, against 0.45 s for one alone
 0.46 s each with one thread apiece.  ``OMP_WAIT_POLICY=PASSIVE`` avoids that but made
 the fracture_35 coupled step 16 % slower alone (median 9.2 vs 7.9 ms per step, three
 alternating runs of 500 steps each).  The default stays active; the package's own
-parallel runs (:mod:`coupling.sweep`,
-:mod:`coupling.study_stability`) give each child process its share of the cores with
+parallel runs (:mod:`coupling.studies.sweep`,
+:mod:`coupling.studies.stability`) give each child process its share of the cores with
 :func:`child_environment` instead.
 
 The GNU OpenMP runtime is not fork-safe: a process that forks after running a parallel

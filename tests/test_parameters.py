@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from coupling.parameters import (
+from coupling.studies.parameters import (
     QUARTZ,
     SHALE,
     SLICKWATER,

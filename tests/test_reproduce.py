@@ -1,4 +1,5 @@
-"""Tests of coupling.reproduce: amplitude fit, finding checks, sweep points, a tiny report."""
+"""Tests of coupling.studies.reproduce: amplitude fit, finding checks, sweep points, a tiny
+report."""
 
 from __future__ import annotations
 
@@ -9,7 +10,8 @@ import numpy as np
 import pytest
 
 from coupling import reproduce
-from coupling.reproduce import (
+from coupling.scene import SceneError, scene_from_dict
+from coupling.studies.reproduce import (
     SCALES,
     Physical,
     ScaleSpec,
@@ -19,7 +21,6 @@ from coupling.reproduce import (
     oscillation_points,
     run_studies,
 )
-from coupling.scene import SceneError, scene_from_dict
 from lbm.analytic import oscillating_sphere_response
 
 RADIUS_M = 2.5e-4
@@ -198,7 +199,7 @@ def test_tiny_fracture_study_report(tmp_path):
     assert "NOT RUN**" not in text
     assert "Cost: 2 points (2 ok" in text, text
     assert "(20, 20, 13) nodes" in text and "mu = 0.1 Pa s -- a gel" in text
-    from coupling.snr import PAPER_TABLES
+    from coupling.studies.snr import PAPER_TABLES
 
     ours = {}
     for ti, svf in ((1, 0.10), (2, 0.35)):

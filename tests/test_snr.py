@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from coupling import snr
-from coupling.parameters import SHALE
+from coupling.studies.parameters import SHALE
 
 # Plain float arithmetic of a handful of operations: 1e-14 relative is rounding only.
 EXACT = 1e-14

@@ -11,7 +11,7 @@ import pytest
 
 from coupling import bench_coupled, study_stability
 from coupling.scene import scene_from_dict
-from coupling.study_stability import Point, preflight
+from coupling.studies.stability import Point, preflight
 
 
 def params(force_n: float) -> dict:

@@ -1,4 +1,5 @@
-"""Tests of coupling.sweep: dask LocalCluster vs serial, per-point records, resume, states."""
+"""Tests of coupling.studies.sweep: dask LocalCluster vs serial, per-point records, resume,
+states."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ import json
 import pytest
 
 from coupling.scene import bundled_scene
-from coupling.sweep import (
+from coupling.studies.sweep import (
     STATUSES,
     SweepPoint,
     load_point_record,
@@ -19,7 +20,7 @@ from coupling.sweep import (
     write_sweep_csv,
 )
 
-ANALYSIS = "coupling.reproduce:oscillation_measures"
+ANALYSIS = "coupling.studies.reproduce:oscillation_measures"
 
 
 def _tiny_scene(charge_c: float, field_n_c: float) -> dict:
@@ -118,7 +119,8 @@ def test_failed_states_never_raise(tmp_path):
     rec = run_point(p, timeout_s=0.01)
     assert rec["status"] == "failed" and "timed out" in rec["message"]
     # an analysis that cannot be imported fails the point after the run, not the sweep
-    rec = run_point(SweepPoint("bad", _tiny_scene(1e-15, 1e9), "coupling.sweep:no_such_function"))
+    rec = run_point(SweepPoint("bad", _tiny_scene(1e-15, 1e9),
+                               "coupling.studies.sweep:no_such_function"))
     assert rec["status"] == "failed" and "no_such_function" in rec["message"]
     assert set(STATUSES) == {"ok", "refused", "unstable", "failed"}
 
@@ -136,9 +138,28 @@ def test_bad_input_raises_before_work(tmp_path):
     with pytest.raises(ValueError, match="key"):
         SweepPoint("a/b", {}, ANALYSIS)
     with pytest.raises(ValueError, match="module:function"):
-        SweepPoint("a", {}, "coupling.reproduce")
+        SweepPoint("a", {}, "coupling.studies.reproduce")
     with pytest.raises(TypeError, match="scene"):
         SweepPoint("a", [], ANALYSIS)
     with pytest.raises(ValueError, match="timeout_s"):
         run_point(pts[0], timeout_s=0)
     assert not (tmp_path / "points").exists()
+
+
+def test_reproduce_point_hashes_are_those_of_cached_records():
+    """Every reproduce sweep point hashes as the records already on disk do, so they resume.
+
+    The reference hashes were written by the code before its studies moved into
+    ``coupling.studies`` (see ``tests/regression/sweep_point_hashes.json``).
+    """
+    import importlib.util
+    import json
+    from pathlib import Path
+
+    here = Path(__file__).resolve().parent / "regression"
+    ref = json.loads((here / "sweep_point_hashes.json").read_text())["hashes"]
+    spec = importlib.util.spec_from_file_location("make_sweep_hashes",
+                                                  here / "make_sweep_hashes.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.current_hashes() == ref

@@ -1,7 +1,7 @@
 """Point-charge validations of the EM forces, integrated by LIGGGHTS in-process (DEM only).
 
 References: shared/reference/validation.md Sec. 5 via lbm.analytic; the seed paper's
-Sec. 3 validation.  Each case returns its own tolerance (coupling.em_validation.TOLERANCE,
+Sec. 3 validation.  Each case returns its own tolerance (coupling.checks.em.TOLERANCE,
 0.5 %, the brief's requirement); the tests below also check the discretisation error
 against its prediction, so a pass is not a loose tolerance hiding a wrong force.
 """

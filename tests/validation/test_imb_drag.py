@@ -1,6 +1,6 @@
 """IMB drag of simple cubic sphere arrays against Zick & Homsy (1982).
 
-See :mod:`lbm.imb_validation` for the normalisation of F and U (the body-force pitfall).
+See :mod:`coupling.checks.imb` for the normalisation of F and U (the body-force pitfall).
 """
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ import itertools
 import numpy as np
 import pytest
 
+from coupling.checks.imb import PHIS, RADII, drag_array_case
 from lbm.imb import WEIGHTINGS
-from lbm.imb_validation import PHIS, RADII, drag_array_case
 
 
 @pytest.mark.parametrize("weighting", WEIGHTINGS)
@@ -21,7 +21,7 @@ def test_drag_converges_with_resolution_dense_array(weighting):
     errors = [abs(r["rel_error"]) for r in rows]
     assert all(r["converged"] for r in rows)
     # the discretisation error must fall as the sphere is resolved better, from below at
-    # the default tau (lbm.imb_validation.DEFAULT_TAU)
+    # the default tau (coupling.checks.imb.DEFAULT_TAU)
     assert errors[0] > errors[1] > errors[2]
     assert all(r["rel_error"] < 0.0 for r in rows)
     # ... at least at first order, the formal order of the IMB boundary: halving the
@@ -50,7 +50,7 @@ def test_zick_homsy_full_table(phi, weighting):
     """Issue #4: |error of K| at a/dx = 2, 3, 4, 6, 8 falls with a/dx and is <= 3 % at 8.
 
     At the default tau of each weighting (B = eps 1.15, NT 0.7; see
-    :data:`lbm.imb_validation.DEFAULT_TAU` for why those and what tau 1.0 / 0.6 did) the
+    :data:`coupling.checks.imb.DEFAULT_TAU` for why those and what tau 1.0 / 0.6 did) the
     error converges from below in all eight series; measured at a/dx = 8: -0.59, -0.91,
     -1.6, -2.5 % (eps) and -0.48, -0.73, -0.94, -1.7 % (NT) for phi = 0.027 ... 0.216.
     """

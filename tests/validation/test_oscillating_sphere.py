@@ -1,6 +1,6 @@
 """Driven oscillating sphere (IMB, periodic box) against Landau & Lifshitz Sec. 24, problem 5.
 
-Set-up and the finite-box treatment: :mod:`coupling.oscillating`.  Physics held fixed:
+Set-up and the finite-box treatment: :mod:`coupling.checks.oscillating`.  Physics held fixed:
 ``a/delta = 2``, ``rho_p/rho_f = 2.65`` (quartz in water), ``|X| = 0.05 a``, a periodic
 cube of side ``6 a`` and ``omega L / (2 pi c_s) = 0.1`` (tau from that ratio).
 
@@ -27,7 +27,7 @@ import math
 import numpy as np
 import pytest
 
-from coupling.oscillating import (
+from coupling.checks.oscillating import (
     OscillatingSphereCase,
     fit_sinusoid_drift,
     run_oscillating_sphere,

@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from coupling.checks.lammps import ImpactMetrics, child_environment, contact_metrics
 from coupling.deck_check import DEFAULT_BINARY, format_variables
-from coupling.lammps_check import ImpactMetrics, child_environment, contact_metrics
 from coupling.liggghts import BOX_WALLS, Liggghts
 
 INPUTS = Path(__file__).resolve().parent.parent / "liggghts_inputs"
@@ -237,7 +237,7 @@ def contact_cases() -> list[dict[str, Any]]:
 
 def lammps_metrics(timeout_s: float = 300.0) -> dict[str, ImpactMetrics]:
     """Both impacts (e = 0.8) in PyPI LAMMPS, run in a child process."""
-    argv = [sys.executable, "-m", "coupling.lammps_check", "--json",
+    argv = [sys.executable, "-m", "coupling.checks.lammps", "--json",
             "--restitution", str(RESTITUTION),
             "--wall-speed-m-s", str(WALL_SPEED_M_S), "--pair-speed-m-s", str(PAIR_SPEED_M_S),
             "--nsteps", str(IMPACT_STEPS)]

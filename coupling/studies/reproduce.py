@@ -13,12 +13,12 @@ numbers beside the paper's:
              amplitudes averaged over the particles.
 ``fracture`` Sec. 4, Figs. 5-6, Tables 1-3: the bundled fracture scenes at 10 % and 35 % solid
              fraction, E0 = 1e10 N/C, q = 1e-15 C, f = 25/50/75 Hz; wall measures by
-             :func:`coupling.snr.wall_trace_measures`.  When the coupled fracture scene cannot
+             :func:`coupling.studies.snr.wall_trace_measures`.  When the coupled fracture scene cannot
              run (no bundled scene, or the driver refuses it) the report says NOT RUN and why.
-``snr``      Sec. 4.2, Fig. 7: geophone SNR (Eqs. 25-28, :mod:`coupling.snr`) from our fracture
+``snr``      Sec. 4.2, Fig. 7: geophone SNR (Eqs. 25-28, :mod:`coupling.studies.snr`) from our fracture
              wall data, or -- labelled as such -- from the paper's Tables 1-2.
 
-Sweep points run through :func:`coupling.sweep.run_sweep` (dask LocalCluster of worker
+Sweep points run through :func:`coupling.studies.sweep.run_sweep` (dask LocalCluster of worker
 processes, or ``--scheduler``), each in its own subprocess; finished points are kept in
 ``OUT/<study>/points`` so an interrupted study resumes.
 
@@ -40,7 +40,7 @@ gel, mu = 0.1 Pa s, which the bundled scenes need for the Mach pre-flight to pas
 field amplitude and body force are the bundled scenes'.
 
 The particle and fluid values the paper leaves unstated come from the bundled scenes, which
-use :mod:`coupling.parameters` (quartz 2650 kg/m^3, slickwater/water 1000 kg/m^3 and 1 mPa s);
+use :mod:`coupling.studies.parameters` (quartz 2650 kg/m^3, slickwater/water 1000 kg/m^3 and 1 mPa s);
 :class:`Physical` overrides them.
 """
 
@@ -111,7 +111,7 @@ class ScaleSpec:
     dx_m, dt_s : lattice spacing [m] and LBM step [s]; None: the bundled scene's.
     dem_substeps : DEM steps per LBM step; None: the bundled scene's.
     dem_youngs_modulus_pa : DEM contact modulus of the particles and walls [Pa]; None: the
-        bundled scene's (1e9 Pa, :class:`coupling.parameters.PaperDefaults`).
+        bundled scene's (1e9 Pa, :class:`coupling.studies.parameters.PaperDefaults`).
     fracture_cycles : field cycles of each fracture run.
     """
 
@@ -148,7 +148,7 @@ SCALES: Mapping[str, ScaleSpec] = {
 @dataclass(frozen=True)
 class Physical:
     """Overrides of the particle and fluid values (None: the bundled scene's, which are
-    those of :mod:`coupling.parameters`)."""
+    those of :mod:`coupling.studies.parameters`)."""
 
     particle_diameter_m: float | None = None
     particle_density_kg_m3: float | None = None
@@ -186,7 +186,7 @@ def fit_oscillation(time_s: np.ndarray, signal: np.ndarray, frequency_hz: float,
     amplitude, residual_rel
         ``hypot(A, B)`` (units of ``signal``) and the rms residual over that amplitude.
     """
-    from coupling.oscillating import fit_sinusoid_drift
+    from coupling.checks.oscillating import fit_sinusoid_drift
 
     t = np.asarray(time_s, dtype=float)
     s = np.asarray(signal, dtype=float)
@@ -277,12 +277,12 @@ def wall_measures(scene: Any, results_h5: str | os.PathLike[str]) -> dict[str, A
     """Tables 1-2 measures of both fracture walls plus a decimated trace for Fig. 6.
 
     The wall-normal (z) force on the ``upper`` and ``lower`` walls goes through
-    :func:`coupling.snr.wall_trace_measures` with the slot's plan area ``Lx Ly``; keys
+    :func:`coupling.studies.snr.wall_trace_measures` with the slot's plan area ``Lx Ly``; keys
     ``<wall>_<measure>`` for its measures, ``<wall>_contact_fraction`` (share of the samples
     with nonzero force), ``trace_time_s`` and ``trace_<wall>_n`` (at most ~2000 samples).
     """
     from coupling.output import open_results
-    from coupling.snr import wall_trace_measures
+    from coupling.studies.snr import wall_trace_measures
 
     freq = scene.electric.frequency_hz
     area = scene.domain.length_x_m * scene.domain.length_y_m
@@ -353,7 +353,7 @@ def oscillation_points(study: str, scale: ScaleSpec, phys: Physical = Physical()
     ``q x E0`` at 50 Hz for q in :data:`PAPER_CHARGES_C`, and ``E0 x f`` at
     :data:`FREQUENCY_SERIES_CHARGE_C`; each (q, E0, f) once.
     """
-    from coupling.sweep import SweepPoint
+    from coupling.studies.sweep import SweepPoint
 
     if study not in ("single", "cluster"):
         raise ValueError(f"study must be 'single' or 'cluster', got {study!r}")
@@ -380,7 +380,7 @@ def oscillation_points(study: str, scale: ScaleSpec, phys: Physical = Physical()
         d["output"]["particles_interval"] = max(1, int(steps_per_cycle // 40))
         key = f"{study}_q{_tag(q)}_E{_tag(e0)}_f{f:g}"
         points.append(SweepPoint(key=key, scene=d,
-                                 analysis="coupling.reproduce:oscillation_measures",
+                                 analysis="coupling.studies.reproduce:oscillation_measures",
                                  params={"charge_c": q, "field_n_c": e0, "frequency_hz": f,
                                          "force_n": q * e0}))
     return points
@@ -415,7 +415,7 @@ def fracture_points(scale: ScaleSpec,
         each point packs (the driver caches the packing in the point's folder).
     """
     from coupling.scene import bundled_scene
-    from coupling.sweep import SweepPoint
+    from coupling.studies.sweep import SweepPoint
 
     points = []
     for svf, name in FRACTURE_SCENES.items():
@@ -443,7 +443,7 @@ def fracture_points(scale: ScaleSpec,
             d["output"].update(fields_interval=0, vtk=False, checkpoint_interval=0,
                                particles_interval=max(1, int(steps // 200)))
             points.append(SweepPoint(key=f"fracture_svf{round(100 * svf)}_f{f:g}", scene=d,
-                                     analysis="coupling.reproduce:wall_measures",
+                                     analysis="coupling.studies.reproduce:wall_measures",
                                      params={"svf": svf, "frequency_hz": f}))
     return points
 
@@ -757,7 +757,7 @@ def _fmt(x: Any, spec: str = ".3g") -> str:
 
 
 def _sweep(ctx: _Context, study: str, points: Sequence[Any]) -> list[dict[str, Any]]:
-    from coupling.sweep import load_point_record, run_sweep, write_sweep_csv
+    from coupling.studies.sweep import load_point_record, run_sweep, write_sweep_csv
 
     folder = ctx.out / study
     ctx.reused[study] = sum(load_point_record(folder, p, accept_failed=False) is not None
@@ -902,7 +902,7 @@ def _fracture_setup_line(ctx: _Context, points: Sequence[Any]) -> str:
 
 
 def _fracture_study(ctx: _Context) -> None:
-    from coupling.snr import PAPER_TABLES
+    from coupling.studies.snr import PAPER_TABLES
 
     lines = ["## fracture (Sec. 4, Figs. 5-6, Tables 1-3)", ""]
     ok, reason = fracture_availability()
@@ -974,7 +974,7 @@ def _fracture_study(ctx: _Context) -> None:
         lines.append("")
     lines += ["### Table 3: ratios SVF 35 % / 10 %", "",
               ("'paper' is Table 3 as printed; 'paper, Tables 1-2' the ratio of the printed "
-               "Table 1-2 values (they differ in the impulse rows, see coupling.snr."
+               "Table 1-2 values (they differ in the impulse rows, see coupling.studies.snr."
                "PAPER_TABLES); 'ours' the ratio of our two runs ('-': our 10 % value is 0)."), "",
               "| measure | wall | f [Hz] | paper | paper, Tables 1-2 | ours |",
               "|---|---|---|---|---|---|"]
@@ -1015,8 +1015,8 @@ def _detect_text(rows: Sequence[Sequence[Any]]) -> str:
 
 
 def _snr_study(ctx: _Context) -> None:
-    from coupling.parameters import SHALE
-    from coupling.snr import (
+    from coupling.studies.parameters import SHALE
+    from coupling.studies.snr import (
         DETECTION_THRESHOLD_DB,
         impulse_method,
         paper_snr,
@@ -1144,7 +1144,7 @@ def run_studies(studies: Sequence[str], out_dir: str | os.PathLike[str], *,
     out_dir : output folder (created; finished sweep points in it are reused).
     scale : ``"ci"`` or ``"paper"`` (:data:`SCALES`).
     physical : particle/fluid overrides.
-    scheduler, workers, serial, progress : see :func:`coupling.sweep.run_sweep`.
+    scheduler, workers, serial, progress : see :func:`coupling.studies.sweep.run_sweep`.
     scale_spec : a custom :class:`ScaleSpec` instead of ``scale`` (tests use a tiny one).
 
     Returns

@@ -228,7 +228,7 @@ def run_point(point: Point, scene: dict[str, Any], work: Path, timeout_s: float,
     spec = {"scene": scene, "out": str(work), "result": str(work / "result.json")}
     spec_path = work / "spec.json"
     spec_path.write_text(json.dumps(spec))
-    code = f"from coupling.study_stability import _child; _child({str(spec_path)!r})"
+    code = f"from coupling.studies.stability import _child; _child({str(spec_path)!r})"
     t0 = time.perf_counter()
     try:
         proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,

@@ -4,11 +4,11 @@ Problems (each with a known answer)
 -----------------------------------
 ``drag``
     Stokes drag on a simple cubic array of spheres against Zick & Homsy (1982), Table 2
-    (:func:`lbm.imb_validation.drag_array_case`; ``/work/shared/reference/validation.md``
+    (:func:`coupling.checks.imb.drag_array_case`; ``/work/shared/reference/validation.md``
     Sec. 1).  Error: ``|K / K_ref - 1|`` of the steady drag factor.
 ``oscillating``
     A free sphere driven by ``F0 sin(omega t)`` in a periodic box against Landau &
-    Lifshitz (:mod:`coupling.oscillating`; validation.md Sec. 2).  Error:
+    Lifshitz (:mod:`coupling.checks.oscillating`; validation.md Sec. 2).  Error:
     ``|X / X_ref - 1|`` of the steady displacement amplitude relative to the fluid's mean
     motion.
 
@@ -82,10 +82,10 @@ class Scale:
     Attributes
     ----------
     drag_phi : solid fraction of the drag array (a Zick & Homsy table point).
-    drag_baseline : keyword arguments of :func:`lbm.imb_validation.drag_array_case`.
+    drag_baseline : keyword arguments of :func:`coupling.checks.imb.drag_array_case`.
     drag_radii, drag_taus, drag_subcells : the values of the knobs.
     osc_radius : baseline a/dx of the oscillating sphere; osc_acoustic_ratio fixes tau.
-    osc_baseline : other :class:`coupling.oscillating.OscillatingSphereCase` fields.
+    osc_baseline : other :class:`coupling.checks.oscillating.OscillatingSphereCase` fields.
     osc_radii, osc_taus, osc_subcells, osc_force_intervals : knob values.
     repeats, block : timing blocks per configuration and steps per block.
     """
@@ -206,7 +206,7 @@ def _float32_status() -> str:
 
 def drag_rows(scale: Scale, log: Callable[[str], None]) -> list[dict[str, Any]]:
     """Rows of the drag problem (Zick & Homsy) for ``scale``."""
-    from lbm.imb_validation import drag_array_case
+    from coupling.checks.imb import drag_array_case
 
     params = inspect.signature(drag_array_case).parameters
     base = dict(scale.drag_baseline)
@@ -255,7 +255,7 @@ def drag_rows(scale: Scale, log: Callable[[str], None]) -> list[dict[str, Any]]:
                          settings=json.dumps({"phi": phi, **kw})))
     else:
         rows.append(_row("drag", "solid_fraction", "distance",
-                         status="not supported: lbm.imb_validation.drag_array_case has no "
+                         status="not supported: coupling.checks.imb.drag_array_case has no "
                                 "solid_fraction option (it always uses sub-cell sampling)"))
     rows.append(_row("drag", "precision", "float32", status=_float32_status()))
     rows.append(_row("drag", "dem_substeps", "-", status=_NO_DEM))
@@ -266,7 +266,7 @@ def drag_rows(scale: Scale, log: Callable[[str], None]) -> list[dict[str, Any]]:
 
 def oscillating_rows(scale: Scale, log: Callable[[str], None]) -> list[dict[str, Any]]:
     """Rows of the oscillating-sphere problem (Landau & Lifshitz) for ``scale``."""
-    from coupling.oscillating import OscillatingSphereCase, run_oscillating_sphere
+    from coupling.checks.oscillating import OscillatingSphereCase, run_oscillating_sphere
 
     base = OscillatingSphereCase.at_acoustic_ratio(scale.osc_radius, scale.osc_acoustic_ratio,
                                                    **scale.osc_baseline)

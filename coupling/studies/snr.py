@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from coupling.parameters import SHALE
+from coupling.studies.parameters import SHALE
 
 __all__ = [
     "DETECTION_THRESHOLD_DB",
@@ -412,7 +412,7 @@ def paper_snr(
     wall : "lower" (the paper's more reliable wall) or "upper".
     pressure_measure : "trimmed_pressure_pa" (default: the mean pressure while in contact, the
         closest tabulated value to Eq. 25's "peak pressure") or "average_pressure_pa".
-    youngs_modulus_pa, density_kg_m3 : wall rock; default :data:`coupling.parameters.SHALE`.
+    youngs_modulus_pa, density_kg_m3 : wall rock; default :data:`coupling.studies.parameters.SHALE`.
     trial_cycles : field cycles in a trial, to turn the tabulated impulse into one per cycle.
     table_kwargs : passed to :func:`snr_table`.
 
