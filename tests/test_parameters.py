@@ -100,4 +100,6 @@ def test_validation_names_the_field(factory, error, message):
 
 def test_material_accepts_negative_charge_and_auxetic_poisson():
     assert ParticleSpec(charge_c=-1e-15).charge_c == -1e-15
-    assert Material("foam", 30.0, 1e6, -0.5, 0.5, 0.0).poisson_ratio == -0.5
+    foam = Material(name="foam", density_kg_m3=30.0, youngs_modulus_pa=1e6, poisson_ratio=-0.5,
+                    restitution=0.5, friction=0.0)
+    assert foam.poisson_ratio == -0.5

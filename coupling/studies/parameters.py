@@ -14,10 +14,11 @@ and rejects unknown field names::
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import Any, Self
+
+from coupling.materials import Material, Replaceable, label, real_in_interval
+from lbm import arguments
 
 __all__ = [
     "QUARTZ",
@@ -31,113 +32,15 @@ __all__ = [
 
 
 def _number(owner: str, name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise TypeError(f"{owner}.{name} must be a real number, got {type(value).__name__} "
-                        f"{value!r}")
-    out = float(value)
-    if not math.isfinite(out):
-        raise ValueError(f"{owner}.{name} must be finite, got {value!r}")
-    return out
+    return arguments.real(f"{owner}.{name}", value)
 
 
 def _positive(owner: str, name: str, value: object) -> float:
-    out = _number(owner, name, value)
-    if out <= 0.0:
-        raise ValueError(f"{owner}.{name} must be > 0, got {value!r}")
-    return out
-
-
-def _in_range(owner: str, name: str, value: object, lo: float, hi: float, *,
-              lo_open: bool, hi_open: bool) -> float:
-    out = _number(owner, name, value)
-    ok_lo = out > lo if lo_open else out >= lo
-    ok_hi = out < hi if hi_open else out <= hi
-    if not (ok_lo and ok_hi):
-        interval = f"{'(' if lo_open else '['}{lo}, {hi}{')' if hi_open else ']'}"
-        raise ValueError(f"{owner}.{name} must lie in {interval}, got {value!r}")
-    return out
-
-
-def _name(owner: str, value: object) -> str:
-    if not isinstance(value, str) or not value:
-        raise TypeError(f"{owner}.name must be a non-empty str, got {value!r}")
-    return value
-
-
-class _Replaceable:
-    """``replace(**changes)`` for frozen dataclasses, naming allowed fields on a typo."""
-
-    def replace(self, **changes: Any) -> Self:
-        """Return a copy with ``changes`` applied and validated again.
-
-        Raises
-        ------
-        ValueError
-            A key is not a field of this class (the message lists allowed and unknown keys).
-        """
-        allowed = [f.name for f in dataclasses.fields(self)]  # type: ignore[arg-type]
-        unknown = sorted(set(changes) - set(allowed))
-        if unknown:
-            raise ValueError(f"{type(self).__name__}.replace: unknown field(s) {unknown}; "
-                             f"allowed: {allowed}")
-        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+    return arguments.real(f"{owner}.{name}", value, gt=0)
 
 
 @dataclass(frozen=True)
-class Material(_Replaceable):
-    """Elastic and contact properties of a solid.
-
-    Attributes
-    ----------
-    name : label used in output.
-    density_kg_m3 : mass density [kg/m^3], > 0.
-    youngs_modulus_pa : Young's modulus E [Pa], > 0.
-    poisson_ratio : Poisson's ratio, in (-1, 0.5).
-    restitution : normal coefficient of restitution of a contact with this material, in (0, 1].
-    friction : Coulomb sliding friction coefficient, >= 0.
-    """
-
-    name: str
-    density_kg_m3: float
-    youngs_modulus_pa: float
-    poisson_ratio: float
-    restitution: float
-    friction: float
-
-    def __post_init__(self) -> None:
-        o = type(self).__name__
-        _name(o, self.name)
-        _positive(o, "density_kg_m3", self.density_kg_m3)
-        _positive(o, "youngs_modulus_pa", self.youngs_modulus_pa)
-        _in_range(o, "poisson_ratio", self.poisson_ratio, -1.0, 0.5, lo_open=True, hi_open=True)
-        _in_range(o, "restitution", self.restitution, 0.0, 1.0, lo_open=True, hi_open=False)
-        _in_range(o, "friction", self.friction, 0.0, math.inf, lo_open=False, hi_open=True)
-
-    @property
-    def shear_modulus_pa(self) -> float:
-        """Shear modulus ``G = E / (2 (1 + nu))`` [Pa]."""
-        return self.youngs_modulus_pa / (2.0 * (1.0 + self.poisson_ratio))
-
-    @property
-    def contact_modulus_pa(self) -> float:
-        """Plane-strain modulus ``E / (1 - nu^2)`` [Pa] (Johnson 1985, Sec. 4.2)."""
-        return self.youngs_modulus_pa / (1.0 - self.poisson_ratio**2)
-
-    def softened(self, youngs_modulus_pa: float) -> Material:
-        """The same material with a reduced Young's modulus for DEM (see :class:`PaperDefaults`).
-
-        Raises ``ValueError`` if the value is not positive or exceeds the real modulus.
-        """
-        e = _positive(type(self).__name__, "softened youngs_modulus_pa", youngs_modulus_pa)
-        if e > self.youngs_modulus_pa:
-            raise ValueError(
-                f"softened youngs_modulus_pa must be <= the real {self.youngs_modulus_pa:g} Pa, "
-                f"got {youngs_modulus_pa!r}")
-        return self.replace(name=f"{self.name} (softened)", youngs_modulus_pa=e)
-
-
-@dataclass(frozen=True)
-class Fluid(_Replaceable):
+class Fluid(Replaceable):
     """Newtonian suspending fluid.
 
     Attributes
@@ -153,7 +56,7 @@ class Fluid(_Replaceable):
 
     def __post_init__(self) -> None:
         o = type(self).__name__
-        _name(o, self.name)
+        label(f"{o}.name", self.name)
         _positive(o, "density_kg_m3", self.density_kg_m3)
         _positive(o, "viscosity_pa_s", self.viscosity_pa_s)
 
@@ -194,7 +97,7 @@ SLICKWATER = Fluid(name="slickwater", density_kg_m3=1000.0, viscosity_pa_s=1.0e-
 
 
 @dataclass(frozen=True)
-class ParticleSpec(_Replaceable):
+class ParticleSpec(Replaceable):
     """A spherical, charged particle.
 
     Attributes
@@ -234,7 +137,7 @@ class ParticleSpec(_Replaceable):
 
 
 @dataclass(frozen=True)
-class PaperDefaults(_Replaceable):
+class PaperDefaults(Replaceable):
     """Everything the seed paper's fracture illustration needs that it does not state.
 
     Attributes
@@ -285,8 +188,8 @@ class PaperDefaults(_Replaceable):
             for v in values:
                 _positive(o, name, v)
         for v in self.solid_volume_fractions:
-            _in_range(o, "solid_volume_fractions", v, 0.0, math.pi / 6.0, lo_open=True,
-                      hi_open=False)
+            real_in_interval(f"{o}.solid_volume_fractions", v, 0.0, math.pi / 6.0,
+                             lo_open=True, hi_open=False)
 
     @property
     def force_amplitude_n(self) -> float:
