@@ -30,12 +30,13 @@ from pathlib import Path
 import numpy as np
 
 from coupling.fracture import (
-    DemMaterial,
     FractureGeometry,
     PackedState,
+    check_packing_material,
     load_packed_state,
     pack_fracture,
 )
+from coupling.materials import Material
 from coupling.scene import FractureDomain, Scene
 
 __all__ = [
@@ -96,7 +97,7 @@ def _fracture_scene(scene: Scene) -> tuple[FractureDomain, FractureGeometry]:
     return scene.domain, scene.domain.geometry
 
 
-def packing_material(scene: Scene) -> DemMaterial:
+def packing_material(scene: Scene) -> Material:
     """The packing run's contact material: the scene's particle material (``packing.material``).
 
     Raises
@@ -109,9 +110,9 @@ def packing_material(scene: Scene) -> DemMaterial:
         raise ValueError("packing: the scene has no [packing] section")
     m = scene.materials[scene.packing.material]
     try:
-        return DemMaterial(youngs_modulus_pa=m.youngs_modulus_pa,
-                           poisson_ratio=m.poisson_ratio, restitution=m.restitution,
-                           friction=m.friction)
+        return check_packing_material(Material(
+            youngs_modulus_pa=m.youngs_modulus_pa, poisson_ratio=m.poisson_ratio,
+            restitution=m.restitution, friction=m.friction))
     except ValueError as err:
         raise ValueError(f"materials.{scene.packing.material}: the packer needs {err}") from None
 
@@ -122,7 +123,7 @@ def _same_walls(a: FractureGeometry, b: FractureGeometry) -> bool:
 
 
 def _cache_matches(state: PackedState, scene: Scene, geometry: FractureGeometry,
-                   material: DemMaterial) -> bool:
+                   material: Material) -> bool:
     pk = scene.packing
     assert pk is not None and pk.diameter_m is not None and pk.solid_fraction is not None
     return (_same_walls(state.geometry, geometry)

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 from coupling.fracture import (
-    DemMaterial,
+    DEFAULT_PACKING_MATERIAL,
     FractureGeometry,
+    check_packing_material,
     default_fracture_geometry,
     fluid_volume_m3,
     lattice_frame,
@@ -327,6 +328,10 @@ def test_bad_packing_input_raises_before_work(kwargs, exc, words):
 
 def test_bad_material_raises():
     with pytest.raises(ValueError, match="poisson_ratio"):
-        DemMaterial(poisson_ratio=0.5)
+        DEFAULT_PACKING_MATERIAL.replace(poisson_ratio=0.5)
     with pytest.raises(ValueError, match="restitution"):
-        DemMaterial(restitution=0.0)
+        DEFAULT_PACKING_MATERIAL.replace(restitution=0.0)
+    with pytest.raises(ValueError, match="poisson_ratio"):  # the packer's own limit, nu > 0
+        check_packing_material(DEFAULT_PACKING_MATERIAL.replace(poisson_ratio=0.0))
+    with pytest.raises(TypeError, match="material"):
+        check_packing_material("glass")

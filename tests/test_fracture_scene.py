@@ -184,7 +184,7 @@ def test_state_path_for_other_walls_is_refused(tmp_path):
 
 
 def _fake_state(geometry: FractureGeometry):
-    from coupling.fracture import DemMaterial, PackedState
+    from coupling.fracture import DEFAULT_PACKING_MATERIAL, PackedState
 
     pos = np.array([[5e-4, 5e-4, 2.25e-4]])
     return PackedState(geometry=geometry, ids=np.array([1]), positions_m=pos,
@@ -192,7 +192,7 @@ def _fake_state(geometry: FractureGeometry):
                        densities_kg_m3=np.array([2650.0]), target_solid_fraction=0.001,
                        solid_fraction=0.001, nominal_solid_fraction=0.001,
                        max_wall_overlap_m=0.0, max_pair_overlap_m=0.0, seed=0,
-                       material=DemMaterial())
+                       material=DEFAULT_PACKING_MATERIAL)
 
 
 # ------------------------------------------------------------------ driver, DEM only
