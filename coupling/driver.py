@@ -150,7 +150,7 @@ def scene_particles(scene: Scene, base_dir: Path | None = None,
             charges_c=np.array([p.charge_c for p in pts], dtype=float),
             material=materials[0])
     if scene.packing is not None:
-        from coupling.fracture_scene import packed_state_for_scene
+        from coupling.scene.fracture import packed_state_for_scene
 
         pk = scene.packing
         state, _ = packed_state_for_scene(scene, base_dir=base_dir, cache_dir=cache_dir)
@@ -333,7 +333,7 @@ class CoupledSimulation:
     def _build_fracture_dem(self, dem: Any, skin_m: float) -> None:
         """DEM of a fracture scene: ``fracture_run.in`` with the walls' STL meshes written
         into the run folder, mesh walls ``lower``/``upper``, the particles inserted."""
-        from coupling.fracture_scene import fracture_run_variables
+        from coupling.scene.fracture import fracture_run_variables
         from liggghts_inputs import deck_path
 
         geometry = self.scene.domain.geometry

@@ -10,7 +10,6 @@ import h5py
 import numpy as np
 import pytest
 
-from coupling import fracture_scene as fs
 from coupling.driver import CoupledSimulation
 from coupling.fracture import (
     FractureGeometry,
@@ -23,9 +22,12 @@ from coupling.scene import (
     SceneError,
     bundled_scene,
     bundled_scene_text,
+    domain_from_geometry,
+    geometry_from_domain,
     neighbor_skin_m,
     scene_from_dict,
 )
+from coupling.scene import fracture as fs
 
 DT_DEM = 6.666666666666667e-8  # the bundled scenes' DEM step (0.15 Rayleigh times)
 
@@ -57,7 +59,7 @@ def problems_of(d: dict) -> dict[str, str]:
 
 def test_scene_domain_is_the_fracture_geometry():
     s = bundled_scene("fracture_10")
-    g = fs.geometry_from_domain(s.domain)
+    g = geometry_from_domain(s.domain)
     expected = FractureGeometry(lx_m=1e-3, ly_m=1e-3, aperture_m=4.5e-4, amplitude_m=2e-5,
                                 correlation_m=2e-4, nx_surface=25, ny_surface=25, seed=2016)
     assert g == expected and g == s.domain.geometry
@@ -72,8 +74,8 @@ def test_scene_domain_is_the_fracture_geometry():
     (nz, ny, nx), _ = lattice_frame(g, 1.25e-5)
     assert s.derived.nodes == (nx, ny, nz) == (80, 80, 46)
     # back again: geometry -> domain -> geometry
-    dom = fs.domain_from_geometry(g, wall_material="quartz")
-    assert fs.geometry_from_domain(dom) == g
+    dom = domain_from_geometry(g, wall_material="quartz")
+    assert geometry_from_domain(dom) == g
     assert dom == s.domain
     # the TOML round trip keeps the walls
     again = scene_from_dict(s.to_dict())

@@ -148,8 +148,8 @@ def with_packed_state(scene_dict: dict[str, Any], cache_dir: Path) -> dict[str, 
     Scenes without a ``[packing]`` section, or with a ``state_path`` already, are returned
     unchanged (a copy).
     """
-    from coupling.fracture_scene import packed_state_for_scene
     from coupling.scene import scene_from_dict
+    from coupling.scene.fracture import packed_state_for_scene
 
     d = copy.deepcopy(scene_dict)
     pk = d.get("packing")

@@ -709,8 +709,8 @@ def _pack_fracture(ctx: _Context) -> tuple[dict[float, Path] | None, str]:
         Solid fraction -> ``packed_state.npz`` (None when the packing failed) and the report
         line about Fig. 5.
     """
-    from coupling.fracture_scene import packed_state_for_scene
     from coupling.scene import bundled_scene
+    from coupling.scene.fracture import packed_state_for_scene
 
     states, paths = {}, {}
     try:

@@ -12,9 +12,11 @@ heights.  Particle positions, the STL meshes and the DEM box are all in that fra
 lattice starts one solid layer below the lowest wall point, at the origin returned by
 :func:`coupling.fracture.lattice_frame`, and IMB positions are ``(x - origin) / dx``.
 
-The driver (:class:`coupling.driver.CoupledSimulation`) uses:
+The geometry of a scene domain is built once, when its
+:class:`~coupling.scene.sections.FractureDomain` is validated
+(:func:`coupling.scene.sections.geometry_from_domain`, kept as ``domain.geometry``).  The
+driver (:class:`coupling.driver.CoupledSimulation`) uses:
 
-* :func:`geometry_from_domain` -- the :class:`FractureGeometry` of a scene domain;
 * :func:`packed_state_for_scene` -- the packed particles: ``packing.state_path`` loaded and
   checked against the domain's walls, or a cached ``packed_state.npz`` in the run folder
   that matches the packing request, or a fresh :func:`coupling.fracture.pack_fracture`
@@ -37,56 +39,18 @@ from coupling.fracture import (
     pack_fracture,
 )
 from coupling.materials import Material
-from coupling.scene import FractureDomain, Scene
+from coupling.scene.sections import FractureDomain
+from coupling.scene.validation import Scene
 
 __all__ = [
     "PACK_CACHE_NAME",
-    "domain_from_geometry",
     "fracture_run_variables",
-    "geometry_from_domain",
     "packed_state_for_scene",
     "packing_material",
 ]
 
 #: File name of the packed state cached in a run's output folder.
 PACK_CACHE_NAME = "packed_state.npz"
-
-
-def geometry_from_domain(domain: FractureDomain) -> FractureGeometry:
-    """The slot geometry of a scene's fracture domain (same walls, same frame).
-
-    ``length_x_m, length_y_m, aperture_m, roughness_amplitude_m (RMS),
-    correlation_length_m, surface_nx, surface_ny, seed, wall_correlation`` map one to one
-    onto ``lx_m, ly_m, aperture_m, amplitude_m, correlation_m, nx_surface, ny_surface,
-    seed, wall_correlation``.
-
-    Raises
-    ------
-    TypeError
-        ``domain`` is not a :class:`coupling.scene.FractureDomain`.
-    ValueError
-        From :class:`FractureGeometry` (e.g. generated walls that touch).
-    """
-    if not isinstance(domain, FractureDomain):
-        raise TypeError(f"domain must be a coupling.scene.FractureDomain, got "
-                        f"{type(domain).__name__}")
-    return FractureGeometry(
-        lx_m=domain.length_x_m, ly_m=domain.length_y_m, aperture_m=domain.aperture_m,
-        amplitude_m=domain.roughness_amplitude_m, correlation_m=domain.correlation_length_m,
-        nx_surface=domain.surface_nx, ny_surface=domain.surface_ny, seed=domain.seed,
-        wall_correlation=domain.wall_correlation)
-
-
-def domain_from_geometry(geometry: FractureGeometry,
-                         wall_material: str | None = None) -> FractureDomain:
-    """The scene domain of a :class:`FractureGeometry` (inverse of :func:`geometry_from_domain`)."""
-    if not isinstance(geometry, FractureGeometry):
-        raise TypeError(f"geometry must be a FractureGeometry, got {type(geometry).__name__}")
-    return FractureDomain(
-        length_x_m=geometry.lx_m, length_y_m=geometry.ly_m, aperture_m=geometry.aperture_m,
-        roughness_amplitude_m=geometry.amplitude_m, correlation_length_m=geometry.correlation_m,
-        seed=geometry.seed, surface_nx=geometry.nx_surface, surface_ny=geometry.ny_surface,
-        wall_correlation=geometry.wall_correlation, wall_material=wall_material)
 
 
 def _fracture_scene(scene: Scene) -> tuple[FractureDomain, FractureGeometry]:

@@ -1,0 +1,668 @@
+"""The scene schema: one frozen dataclass per TOML section (see :mod:`coupling.scene`).
+
+Each section checks its own fields when it is built (every problem collected into one
+:class:`~coupling.scene.errors.SceneError`, key paths relative to the section);
+:class:`Derived` holds the numbers that follow from a whole scene.  The checks across
+sections are those of :class:`coupling.scene.validation.Scene`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+from coupling.fracture import FractureGeometry
+from coupling.scene.errors import SceneError, _floatify, _Problems, _set
+
+__all__ = [
+    "COULOMB_K_N_M2_C2",
+    "IMB_WEIGHTINGS",
+    "LIGGGHTS_MIN_YOUNGS_MODULUS_PA",
+    "PRECISIONS",
+    "SOLID_OPERATORS",
+    "BiotSavart",
+    "BodyForce",
+    "BoxDomain",
+    "Coulomb",
+    "Dem",
+    "Derived",
+    "ElectricField",
+    "Fluid",
+    "FractureDomain",
+    "Lattice",
+    "MagneticField",
+    "Material",
+    "Output",
+    "Packing",
+    "Particle",
+    "Run",
+    "Vector",
+    "domain_from_geometry",
+    "geometry_from_domain",
+]
+
+#: Coulomb constant k = 1 / (4 pi eps0) [N m^2 C^-2], CODATA 2018 (the paper rounds to 9.0e9).
+COULOMB_K_N_M2_C2 = 8.9875517923e9
+
+Vector = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class BoxDomain:
+    """A closed cuboid box with six no-slip walls (half-way bounce-back on the faces).
+
+    The wall names (for wall-force output) are ``xlo, xhi, ylo, yhi, zlo, zhi``.
+    """
+
+    KIND: ClassVar[str] = "box"
+
+    size_m: Vector
+    """Box edge lengths ``[Lx, Ly, Lz]`` [m]; each a whole number of ``lattice.dx_m``."""
+    wall_material: str | None = None
+    """Name of the ``[materials.NAME]`` entry of the walls; required when there are
+    particles."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        if p.vector("size_m", self.size_m, positive=True):
+            _floatify(self, (), ("size_m",))
+        p.string("wall_material", self.wall_material, optional=True)
+        p.raise_if_any()
+
+    @property
+    def extent_m(self) -> Vector:
+        """Bounding lengths ``(Lx, Ly, Lz)`` [m] of the lattice / DEM box."""
+        return self.size_m
+
+    @property
+    def periodic(self) -> tuple[bool, bool, bool]:
+        """Whether x, y, z are periodic."""
+        return (False, False, False)
+
+    @property
+    def wall_names(self) -> tuple[str, ...]:
+        """Names of the walls, in the order used for wall-force output."""
+        return ("xlo", "xhi", "ylo", "yhi", "zlo", "zhi")
+
+
+@dataclass(frozen=True)
+class FractureDomain:
+    """A fracture slot: periodic in x and y, bounded by rough lower and upper walls in z.
+
+    The convention is the one of :class:`coupling.fracture.FractureGeometry` (the
+    geometry is built from these fields by :func:`geometry_from_domain` and kept in
+    :attr:`geometry`):
+
+    * each wall is a periodic Gaussian random surface of zero mean and **RMS** height
+      ``roughness_amplitude_m`` (autocorrelation ``exp(-r^2 / l^2)``, ``l =
+      correlation_length_m``) sampled on a ``surface_nx x surface_ny`` vertex grid and
+      linear on its triangles (the STL meshes of the DEM and the LBM voxel mask use the
+      same triangles);
+    * the lower wall is ``z = h_lo(x, y)`` (mean plane ``z = 0``), the upper wall
+      ``z = aperture_m + h_hi(x, y)``, so the mean aperture is exactly ``aperture_m``;
+    * the domain's bounding box is ``[0, Lx) x [0, Ly) x [z_min, z_max]`` with ``z_min``
+      the lowest point of the lower wall (< 0 for rough walls) and ``z_max`` the highest
+      of the upper wall: :attr:`origin_m` and :attr:`extent_m`.  Particle positions are
+      in this frame.  The lattice adds one solid node layer below and above
+      (:func:`coupling.fracture.lattice_frame`), so its origin is ``z_min - dx``.
+
+    Wall names: ``lower, upper``.
+    """
+
+    KIND: ClassVar[str] = "fracture"
+
+    length_x_m: float
+    """Periodic length in x [m]."""
+    length_y_m: float
+    """Periodic length in y [m]."""
+    aperture_m: float
+    """Mean wall separation [m]; must exceed ``6 roughness_amplitude_m`` (3 RMS heights per
+    wall) and the generated walls must not touch."""
+    roughness_amplitude_m: float
+    """RMS height of each wall about its mean plane [m] (0: flat walls)."""
+    correlation_length_m: float
+    """Lateral correlation length of the roughness [m]; between the vertex spacing and
+    ``min(Lx, Ly)``."""
+    seed: int = 0
+    """Seed of the random wall surfaces."""
+    surface_nx: int | None = None
+    """Wall vertices along x (>= 4); default ``ceil(5 Lx / correlation_length_m)`` (five
+    vertices per correlation length)."""
+    surface_ny: int | None = None
+    """Wall vertices along y (>= 4); default ``ceil(5 Ly / correlation_length_m)``."""
+    wall_correlation: float = 0.0
+    """Correlation coefficient of the upper with the lower wall in [-1, 1] (0: independent,
+    1: mated walls of constant gap)."""
+    wall_material: str | None = None
+    """Name of the ``[materials.NAME]`` entry of both walls; required with particles."""
+    geometry: Any = field(init=False, repr=False, compare=False)
+    """The :class:`coupling.fracture.FractureGeometry` of these fields (built and checked
+    at validation)."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        ok = [p.number(n, getattr(self, n), gt=0.0)
+              for n in ("length_x_m", "length_y_m", "aperture_m", "correlation_length_m")]
+        ok.append(p.number("roughness_amplitude_m", self.roughness_amplitude_m, ge=0.0))
+        p.integer("seed", self.seed, ge=0)
+        for name in ("surface_nx", "surface_ny"):
+            if getattr(self, name) is not None:
+                ok.append(p.integer(name, getattr(self, name), ge=4))
+        if p.number("wall_correlation", self.wall_correlation, ge=-1.0, le=1.0):
+            _floatify(self, ("wall_correlation",))
+        else:
+            ok.append(False)
+        p.string("wall_material", self.wall_material, optional=True)
+        if all(ok):
+            _floatify(self, ("length_x_m", "length_y_m", "aperture_m",
+                             "roughness_amplitude_m", "correlation_length_m"))
+            corr = self.correlation_length_m
+            for name, length in (("surface_nx", self.length_x_m),
+                                 ("surface_ny", self.length_y_m)):
+                if getattr(self, name) is None:
+                    _set(self, name, max(4, math.ceil(5.0 * length / corr - 1e-9)))
+            if self.aperture_m <= 6.0 * self.roughness_amplitude_m:
+                p.add("aperture_m", f"must be > 6 roughness_amplitude_m = "
+                      f"{6 * self.roughness_amplitude_m:g} (3 RMS heights per wall) so the "
+                      f"walls never touch, got {self.aperture_m:g}")
+            lmin = min(self.length_x_m, self.length_y_m)
+            spacing = max(self.length_x_m / self.surface_nx, self.length_y_m / self.surface_ny)
+            if corr > lmin:
+                p.add("correlation_length_m", f"must be <= min(length_x_m, length_y_m) = "
+                      f"{lmin:g}, got {corr:g}")
+            elif corr < spacing:
+                p.add("correlation_length_m", f"must be >= the wall vertex spacing "
+                      f"max(Lx / surface_nx, Ly / surface_ny) = {spacing:g} so the vertices "
+                      f"resolve the roughness, got {corr:g}")
+        p.raise_if_any()
+        try:
+            geometry = geometry_from_domain(self)
+        except (TypeError, ValueError) as err:  # walls that touch for this seed
+            raise SceneError([("aperture_m", str(err))]) from None
+        _set(self, "geometry", geometry)
+
+    @property
+    def origin_m(self) -> Vector:
+        """Lower corner ``(0, 0, z_min)`` [m] of the walls' bounding box (see the class doc)."""
+        return (0.0, 0.0, float(self.geometry.lower_z_m.min()))
+
+    @property
+    def extent_m(self) -> Vector:
+        """Bounding lengths ``(Lx, Ly, z_max - z_min)`` [m] of the walls (from
+        :attr:`origin_m`)."""
+        g = self.geometry
+        return (self.length_x_m, self.length_y_m,
+                float(g.upper_z_m.max()) - float(g.lower_z_m.min()))
+
+    @property
+    def periodic(self) -> tuple[bool, bool, bool]:
+        """Whether x, y, z are periodic."""
+        return (True, True, False)
+
+    @property
+    def wall_names(self) -> tuple[str, ...]:
+        """Names of the walls, in the order used for wall-force output."""
+        return ("lower", "upper")
+
+
+_DOMAINS: dict[str, type] = {BoxDomain.KIND: BoxDomain, FractureDomain.KIND: FractureDomain}
+
+
+def geometry_from_domain(domain: FractureDomain) -> FractureGeometry:
+    """The slot geometry of a scene's fracture domain (same walls, same frame).
+
+    ``length_x_m, length_y_m, aperture_m, roughness_amplitude_m (RMS),
+    correlation_length_m, surface_nx, surface_ny, seed, wall_correlation`` map one to one
+    onto ``lx_m, ly_m, aperture_m, amplitude_m, correlation_m, nx_surface, ny_surface,
+    seed, wall_correlation``.
+
+    Raises
+    ------
+    TypeError
+        ``domain`` is not a :class:`FractureDomain`.
+    ValueError
+        From :class:`FractureGeometry` (e.g. generated walls that touch).
+    """
+    if not isinstance(domain, FractureDomain):
+        raise TypeError(f"domain must be a coupling.scene.FractureDomain, got "
+                        f"{type(domain).__name__}")
+    return FractureGeometry(
+        lx_m=domain.length_x_m, ly_m=domain.length_y_m, aperture_m=domain.aperture_m,
+        amplitude_m=domain.roughness_amplitude_m, correlation_m=domain.correlation_length_m,
+        nx_surface=domain.surface_nx, ny_surface=domain.surface_ny, seed=domain.seed,
+        wall_correlation=domain.wall_correlation)
+
+
+def domain_from_geometry(geometry: FractureGeometry,
+                         wall_material: str | None = None) -> FractureDomain:
+    """The scene domain of a :class:`FractureGeometry` (inverse of :func:`geometry_from_domain`)."""
+    if not isinstance(geometry, FractureGeometry):
+        raise TypeError(f"geometry must be a FractureGeometry, got {type(geometry).__name__}")
+    return FractureDomain(
+        length_x_m=geometry.lx_m, length_y_m=geometry.ly_m, aperture_m=geometry.aperture_m,
+        roughness_amplitude_m=geometry.amplitude_m, correlation_length_m=geometry.correlation_m,
+        seed=geometry.seed, surface_nx=geometry.nx_surface, surface_ny=geometry.ny_surface,
+        wall_correlation=geometry.wall_correlation, wall_material=wall_material)
+
+
+@dataclass(frozen=True)
+class Fluid:
+    """The suspending Newtonian fluid, or ``enabled = false`` for a DEM-only scene."""
+
+    enabled: bool = True
+    """False: no fluid and no lattice (then density and viscosity must be absent)."""
+    density_kg_m3: float | None = None
+    """Fluid density rho_f [kg m^-3]; required when enabled."""
+    viscosity_pa_s: float | None = None
+    """Dynamic viscosity mu [Pa s]; required when enabled."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        if p.boolean("enabled", self.enabled):
+            for name in ("density_kg_m3", "viscosity_pa_s"):
+                value = getattr(self, name)
+                if self.enabled:
+                    if value is None:
+                        p.add(name, "missing (required when enabled = true)")
+                    else:
+                        p.number(name, value, gt=0.0)
+                elif value is not None:
+                    p.add(name, "not allowed when enabled = false (a DEM-only scene has "
+                          "no fluid); remove it")
+        p.raise_if_any()
+        _floatify(self, ("density_kg_m3", "viscosity_pa_s"))
+
+    @property
+    def kinematic_viscosity_m2_s(self) -> float | None:
+        """nu = mu / rho_f [m^2 s^-1], or None without a fluid."""
+        if not self.enabled or self.density_kg_m3 is None or self.viscosity_pa_s is None:
+            return None
+        return self.viscosity_pa_s / self.density_kg_m3
+
+
+#: Allowed ``lattice.precision`` values.
+PRECISIONS = ("float64", "float32")
+#: Allowed ``lattice.imb_weighting`` values: B = eps (Eq. 15) or Noble-Torczynski (Eq. 16).
+IMB_WEIGHTINGS = ("eps", "noble_torczynski")
+#: Allowed ``lattice.solid_operator`` values: NBB (Eq. 17), SP (Eq. 18), HBB (Eq. 19).
+SOLID_OPERATORS = ("nbb", "sp", "hbb")
+
+
+@dataclass(frozen=True)
+class Lattice:
+    """The D3Q15 lattice and its coupling options.
+
+    Give exactly one of ``tau`` and ``dt_s``; the other follows from Eq. 8,
+    ``nu = (tau - 1/2) dx^2 / (3 dt)``, with nu the fluid's kinematic viscosity
+    (:attr:`Scene.derived` holds both).
+    """
+
+    dx_m: float
+    """Lattice spacing dx [m]."""
+    tau: float | None = None
+    """BGK relaxation time in lattice units; must be > 1/2 (Eq. 8)."""
+    dt_s: float | None = None
+    """LBM time step dt [s]."""
+    precision: str = "float64"
+    """Floating-point type of the populations: ``"float64"`` or ``"float32"``."""
+    imb_weighting: str = "noble_torczynski"
+    """IMB weighting B(eps): ``"eps"`` (Eq. 15) or ``"noble_torczynski"`` (Eq. 16)."""
+    solid_operator: str = "nbb"
+    """IMB solid collision operator: ``"nbb"`` (Eq. 17), ``"sp"`` (Eq. 18) or ``"hbb"``
+    (Eq. 19, for stationary obstacles)."""
+    subcell_resolution: int = 4
+    """Sub-cells per node edge used to compute solid fractions eps (n^3 samples per node)."""
+    mach_limit: float = 0.1
+    """Largest allowed lattice Mach number |u| / c_s (c_s = 1/sqrt(3)), checked up front
+    against the estimated particle speed and during the run."""
+    remap_tolerance: float = 0.0
+    """IMB footprint lag, in lattice spacings: a particle's solid fractions are recomputed
+    only once its centre has moved more than this since its last mapping (its velocity and
+    rotation are used every step).  0 (default): every particle re-mapped every step.
+    Measured for an a/dx = 3 sphere (``lbm.imb.SUGGESTED_REMAP_TOLERANCE``): at 0.05 dx the
+    mean drag changes by 1.3e-5 of itself and the step-to-step force by 0.09 % rms."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        p.number("dx_m", self.dx_m, gt=0.0)
+        if (self.tau is None) == (self.dt_s is None):
+            p.add("tau", "give exactly one of tau and dt_s (the other follows from Eq. 8), "
+                  f"got {'both' if self.tau is not None else 'neither'}")
+        if self.tau is not None and p.number("tau", self.tau) and self.tau <= 0.5:
+            p.add("tau", f"must be > 1/2 (Eq. 8: the viscosity (tau - 1/2)/3 must be "
+                  f"positive), got {self.tau!r}")
+        p.number("dt_s", self.dt_s, gt=0.0, optional=True)
+        p.string("precision", self.precision, choices=PRECISIONS)
+        p.string("imb_weighting", self.imb_weighting, choices=IMB_WEIGHTINGS)
+        p.string("solid_operator", self.solid_operator, choices=SOLID_OPERATORS)
+        p.integer("subcell_resolution", self.subcell_resolution, ge=1)
+        p.number("mach_limit", self.mach_limit, gt=0.0, le=1.0)
+        p.number("remap_tolerance", self.remap_tolerance, ge=0.0, le=0.5)
+        p.raise_if_any()
+        _floatify(self, ("dx_m", "tau", "dt_s", "mach_limit", "remap_tolerance"))
+
+
+#: Smallest Young's modulus LIGGGHTS 3.8 accepts in SI units without ``soft_particles``
+#: (global_properties.cpp: "youngsModulus >= 5e6 required for SI units").
+LIGGGHTS_MIN_YOUNGS_MODULUS_PA = 5.0e6
+
+
+@dataclass(frozen=True)
+class Material:
+    """Contact properties of a particle or wall material (LIGGGHTS hertz model)."""
+
+    youngs_modulus_pa: float
+    """Young's modulus E [Pa]."""
+    poisson_ratio: float
+    """Poisson's ratio, -1 < nu < 1/2."""
+    restitution: float
+    """Coefficient of restitution e, 0 < e <= 1."""
+    friction: float
+    """Coulomb friction coefficient, >= 0."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        if p.number("youngs_modulus_pa", self.youngs_modulus_pa, gt=0.0) and \
+                self.youngs_modulus_pa < LIGGGHTS_MIN_YOUNGS_MODULUS_PA:
+            p.add("youngs_modulus_pa", f"must be >= {LIGGGHTS_MIN_YOUNGS_MODULUS_PA:g} Pa "
+                  "(LIGGGHTS 3.8 refuses softer materials in SI units and ends the process), "
+                  f"got {self.youngs_modulus_pa:g}")
+        p.number("poisson_ratio", self.poisson_ratio, gt=-1.0, lt=0.5)
+        p.number("restitution", self.restitution, gt=0.0, le=1.0)
+        p.number("friction", self.friction, ge=0.0)
+        p.raise_if_any()
+        _floatify(self, ("youngs_modulus_pa", "poisson_ratio", "restitution", "friction"))
+
+    def rayleigh_time_s(self, radius_m: float, density_kg_m3: float) -> float:
+        """Rayleigh-wave time t_R = pi r sqrt(rho/G) / (0.1631 nu + 0.8766) [s].
+
+        The usual DEM stability scale for Hertz contacts (the paper's Eq. 13 with the
+        Hertz stiffness); G = E / (2 (1 + nu)) is the shear modulus.
+        """
+        shear = self.youngs_modulus_pa / (2.0 * (1.0 + self.poisson_ratio))
+        return (math.pi * radius_m * math.sqrt(density_kg_m3 / shear)
+                / (0.1631 * self.poisson_ratio + 0.8766))
+
+
+@dataclass(frozen=True)
+class Particle:
+    """One spherical particle given explicitly."""
+
+    position_m: Vector
+    """Centre ``[x, y, z]`` [m], inside the domain by at least the radius (x, y of a
+    fracture in ``[0, L)``)."""
+    diameter_m: float
+    """Diameter [m]."""
+    density_kg_m3: float
+    """Density [kg m^-3]."""
+    material: str
+    """Name of its ``[materials.NAME]`` entry."""
+    charge_c: float = 0.0
+    """Electric charge q [C] (Eq. 22)."""
+    velocity_m_s: Vector = (0.0, 0.0, 0.0)
+    """Initial velocity [m s^-1]."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        if p.vector("position_m", self.position_m):
+            _floatify(self, (), ("position_m",))
+        p.number("diameter_m", self.diameter_m, gt=0.0)
+        p.number("density_kg_m3", self.density_kg_m3, gt=0.0)
+        p.string("material", self.material)
+        p.number("charge_c", self.charge_c)
+        if p.vector("velocity_m_s", self.velocity_m_s):
+            _floatify(self, (), ("velocity_m_s",))
+        p.raise_if_any()
+        _floatify(self, ("diameter_m", "density_kg_m3", "charge_c"))
+
+
+@dataclass(frozen=True)
+class Packing:
+    """Particles packed into a fracture slot by :mod:`coupling.fracture`, or read from a file.
+
+    Only with ``[domain] kind = "fracture"``.  Give either ``solid_fraction`` +
+    ``diameter_m`` (+ ``seed``) to pack (the driver packs on the fly with
+    :func:`coupling.fracture.pack_fracture` and caches the state as ``packed_state.npz`` in
+    its output folder), or ``state_path`` (a state written by
+    :meth:`coupling.fracture.PackedState.save` for the same walls; relative paths are taken
+    from the scene file's folder by the driver) and neither of the other two.
+    """
+
+    density_kg_m3: float
+    """Particle density [kg m^-3]."""
+    material: str
+    """Name of the particles' ``[materials.NAME]`` entry."""
+    charge_c: float = 0.0
+    """Charge of every particle [C]."""
+    solid_fraction: float | None = None
+    """Target solid volume fraction of the fluid space, 0 < phi <= 0.55 (the limit of the
+    packer, :func:`coupling.fracture.pack_fracture`)."""
+    diameter_m: float | None = None
+    """Particle diameter [m] (monodisperse)."""
+    seed: int = 0
+    """Seed of the random packing."""
+    state_path: str | None = None
+    """Path of a packed state (positions and diameters) to load instead of packing."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        p.number("density_kg_m3", self.density_kg_m3, gt=0.0)
+        p.string("material", self.material)
+        p.number("charge_c", self.charge_c)
+        p.integer("seed", self.seed, ge=0)
+        if self.state_path is not None:
+            p.string("state_path", self.state_path)
+            for name in ("solid_fraction", "diameter_m"):
+                if getattr(self, name) is not None:
+                    p.add(name, "not allowed with state_path (the packed state holds the "
+                          "particles); give one or the other")
+        else:
+            for name in ("solid_fraction", "diameter_m"):
+                if getattr(self, name) is None:
+                    p.add(name, "missing (required unless state_path is given)")
+            p.number("solid_fraction", self.solid_fraction, gt=0.0, le=0.55, optional=True)
+            p.number("diameter_m", self.diameter_m, gt=0.0, optional=True)
+        p.raise_if_any()
+        _floatify(self, ("density_kg_m3", "charge_c", "solid_fraction", "diameter_m"))
+
+
+@dataclass(frozen=True)
+class Dem:
+    """DEM time stepping (LIGGGHTS velocity Verlet) and EM force update interval.
+
+    With a fluid give exactly one of ``substeps`` and ``dt_s`` (then ``dt_s`` must divide
+    the LBM step a whole number of times); without a fluid give ``dt_s``.
+    """
+
+    substeps: int | None = None
+    """DEM steps per LBM step, N >= 1."""
+    dt_s: float | None = None
+    """DEM time step [s]."""
+    em_interval: int | None = None
+    """DEM steps between re-evaluations of the electromagnetic forces, k >= 1 (default N,
+    once per coupled step); with a fluid, k must divide N or be a multiple of it."""
+    rayleigh_fraction_limit: float = 0.2
+    """Largest allowed DEM time step as a fraction of the smallest particle Rayleigh time
+    (:meth:`Material.rayleigh_time_s`)."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        p.integer("substeps", self.substeps, ge=1, optional=True)
+        p.number("dt_s", self.dt_s, gt=0.0, optional=True)
+        p.integer("em_interval", self.em_interval, ge=1, optional=True)
+        p.number("rayleigh_fraction_limit", self.rayleigh_fraction_limit, gt=0.0, le=1.0)
+        if self.substeps is not None and self.dt_s is not None:
+            p.add("substeps", "give one of substeps and dt_s, not both")
+        p.raise_if_any()
+        _floatify(self, ("dt_s", "rayleigh_fraction_limit"))
+
+
+@dataclass(frozen=True)
+class ElectricField:
+    """Uniform applied electric field E(t) = amplitude sin(2 pi f t + phase) (Eq. 22)."""
+
+    amplitude_n_c: Vector
+    """Amplitude vector [N C^-1] (= V m^-1)."""
+    frequency_hz: float = 0.0
+    """Frequency f [Hz], >= 0 (0: static field amplitude sin(phase))."""
+    phase_rad: float = 0.0
+    """Phase [rad] at t = 0."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        if p.vector("amplitude_n_c", self.amplitude_n_c):
+            _floatify(self, (), ("amplitude_n_c",))
+        p.number("frequency_hz", self.frequency_hz, ge=0.0)
+        p.number("phase_rad", self.phase_rad)
+        p.raise_if_any()
+        _floatify(self, ("frequency_hz", "phase_rad"))
+
+
+@dataclass(frozen=True)
+class MagneticField:
+    """Uniform applied magnetic field B(t) = amplitude sin(2 pi f t + phase) (Eq. 22)."""
+
+    amplitude_t: Vector
+    """Amplitude vector [T]."""
+    frequency_hz: float = 0.0
+    """Frequency f [Hz], >= 0 (0: static field amplitude sin(phase))."""
+    phase_rad: float = 0.0
+    """Phase [rad] at t = 0."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        if p.vector("amplitude_t", self.amplitude_t):
+            _floatify(self, (), ("amplitude_t",))
+        p.number("frequency_hz", self.frequency_hz, ge=0.0)
+        p.number("phase_rad", self.phase_rad)
+        p.raise_if_any()
+        _floatify(self, ("frequency_hz", "phase_rad"))
+
+
+@dataclass(frozen=True)
+class Coulomb:
+    """Pairwise Coulomb forces between charged particles (Eq. 23)."""
+
+    enabled: bool = True
+    """Whether to apply them."""
+    k_n_m2_c2: float = COULOMB_K_N_M2_C2
+    """Coulomb constant k [N m^2 C^-2] (CODATA default; the paper used 9.0e9)."""
+    cutoff_m: float | None = None
+    """Largest centre distance of an interacting pair [m]; absent: all pairs."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        p.boolean("enabled", self.enabled)
+        p.number("k_n_m2_c2", self.k_n_m2_c2, gt=0.0)
+        p.number("cutoff_m", self.cutoff_m, gt=0.0, optional=True)
+        p.raise_if_any()
+        _floatify(self, ("k_n_m2_c2", "cutoff_m"))
+
+
+@dataclass(frozen=True)
+class BiotSavart:
+    """Magnetic fields of moving charges acting on the others (Eq. 24); off by default
+    as in the paper (assumption iii)."""
+
+    enabled: bool = False
+    """Whether to apply them."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        p.boolean("enabled", self.enabled)
+        p.raise_if_any()
+
+
+@dataclass(frozen=True)
+class BodyForce:
+    """Uniform body force on the fluid, G in Eq. 14 (drives flow, e.g. through a fracture)."""
+
+    acceleration_m_s2: Vector = (0.0, 0.0, 0.0)
+    """Acceleration G [m s^-2]."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        if p.vector("acceleration_m_s2", self.acceleration_m_s2):
+            _floatify(self, (), ("acceleration_m_s2",))
+        p.raise_if_any()
+
+
+@dataclass(frozen=True)
+class Run:
+    """Duration: exactly one of ``cycles`` (of the electric field) and ``seconds``."""
+
+    cycles: float | None = None
+    """Number of periods 1/f of ``fields.electric``; needs a frequency > 0."""
+    seconds: float | None = None
+    """Simulated time [s]."""
+    max_steps: int = 10_000_000
+    """Largest number of coupled steps a run may need; a scene needing more (e.g. tau
+    within 1e-9 of 1/2, which makes dt tiny) is refused instead of running for ever."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        p.integer("max_steps", self.max_steps, ge=1)
+        if (self.cycles is None) == (self.seconds is None):
+            p.add("cycles", "give exactly one of cycles and seconds, got "
+                  f"{'both' if self.cycles is not None else 'neither'}")
+        p.number("cycles", self.cycles, gt=0.0, optional=True)
+        p.number("seconds", self.seconds, gt=0.0, optional=True)
+        p.raise_if_any()
+        _floatify(self, ("cycles", "seconds"))
+
+
+@dataclass(frozen=True)
+class Output:
+    """What is written and how often (intervals in steps; 0 = never)."""
+
+    particles_interval: int = 10
+    """Steps between particle records (time, id, position, velocity, forces), >= 1."""
+    fields_interval: int = 0
+    """Steps between fluid snapshots (rho, u); 0: none; needs a fluid."""
+    vtk: bool = False
+    """Also write ParaView files (.vti fluid, .vtp particles, .pvd series) at the same
+    intervals."""
+    checkpoint_interval: int = 0
+    """Steps between checkpoints (for ``--resume``); 0: none."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        p.integer("particles_interval", self.particles_interval, ge=1)
+        p.integer("fields_interval", self.fields_interval, ge=0)
+        p.boolean("vtk", self.vtk)
+        p.integer("checkpoint_interval", self.checkpoint_interval, ge=0)
+        p.raise_if_any()
+
+
+@dataclass(frozen=True)
+class Derived:
+    """Numbers that follow from a scene (computed once, at validation)."""
+
+    kinematic_viscosity_m2_s: float | None
+    """nu = mu / rho_f [m^2 s^-1]; None without a fluid."""
+    tau: float | None
+    """Relaxation time (given, or from Eq. 8); None without a fluid."""
+    lbm_dt_s: float | None
+    """LBM time step [s] (given, or from Eq. 8); None without a fluid."""
+    nodes: tuple[int, int, int] | None
+    """Lattice node counts ``(nx, ny, nz)``; the arrays are ``[z, y, x]`` (see :mod:`lbm`)."""
+    dem_substeps: int
+    """DEM steps per coupled step N (1 without a fluid)."""
+    dem_dt_s: float | None
+    """DEM time step [s]; None when the scene has no DEM section."""
+    step_dt_s: float
+    """Duration of one coupled step [s]."""
+    em_interval: int
+    """DEM steps between EM force evaluations k."""
+    duration_s: float
+    """Simulated time [s]."""
+    n_steps: int
+    """Coupled steps to run, ceil(duration / step)."""
+    particle_speed_estimate_m_s: float
+    """Largest estimated particle speed [m s^-1]: the oscillating-sphere steady amplitude
+    (validation.md section 2) or Stokes terminal speed under the electric force, or the
+    initial speed; 0 without particles or forcing; inf for a static field without a fluid
+    (unbounded acceleration)."""
+    mach_estimate: float | None
+    """Lattice Mach number of that speed; None without a fluid."""

@@ -1,0 +1,456 @@
+"""The validated scene: :class:`Scene` and the checks of a whole scene.
+
+Building a :class:`Scene` (directly, or through :mod:`coupling.scene.parsing`) runs, after
+each section's own checks (:mod:`coupling.scene.sections`): the section types of a directly
+built scene; the cross-section checks (fluid, lattice and node counts, materials, particles
+inside the box or between the fracture walls, no overlaps, the packing's limits, DEM
+stepping against the Rayleigh time, run length, lattice Mach number of the estimated
+particle speed).  Every problem is collected into one :class:`SceneError`; the derived
+numbers go to :attr:`Scene.derived`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from coupling.fracture import fluid_volume_m3, lattice_frame, wall_distances_m
+from coupling.scene.errors import SceneError, _Problems, _set, _show
+from coupling.scene.estimates import lattice_mach, mach_problem, particle_speed_estimate
+from coupling.scene.sections import (
+    BiotSavart,
+    BodyForce,
+    BoxDomain,
+    Coulomb,
+    Dem,
+    Derived,
+    ElectricField,
+    Fluid,
+    FractureDomain,
+    Lattice,
+    MagneticField,
+    Material,
+    Output,
+    Packing,
+    Particle,
+    Run,
+    Vector,
+)
+
+__all__ = ["Scene"]
+
+#: Relative tolerance for "is a whole number" checks (extents / dx, dt_LBM / dt_DEM).
+_WHOLE_RTOL = 1e-6
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One validated scene.  Construct it directly, or with :func:`scene_from_dict` /
+    :func:`load_scene` / :func:`bundled_scene`; invalid input raises :class:`SceneError`.
+    """
+
+    domain: BoxDomain | FractureDomain
+    """The domain ``[domain]``."""
+    fluid: Fluid
+    """The fluid ``[fluid]``."""
+    run: Run
+    """The duration ``[run]``."""
+    lattice: Lattice | None = None
+    """The lattice ``[lattice]``; required with a fluid, None without."""
+    materials: Mapping[str, Material] = field(default_factory=dict)
+    """Materials by name ``[materials.NAME]`` (read-only mapping)."""
+    particles: tuple[Particle, ...] = ()
+    """Explicit particles ``[[particles]]``, in id order (id = index)."""
+    packing: Packing | None = None
+    """Generated or loaded particles ``[packing]`` (instead of ``particles``)."""
+    dem: Dem | None = None
+    """DEM stepping ``[dem]``; required when there are particles."""
+    electric: ElectricField | None = None
+    """Applied electric field ``[fields.electric]``; None: none."""
+    magnetic: MagneticField | None = None
+    """Applied magnetic field ``[fields.magnetic]``; None: none."""
+    coulomb: Coulomb = field(default_factory=Coulomb)
+    """Particle-particle Coulomb forces ``[coulomb]``."""
+    biot_savart: BiotSavart = field(default_factory=BiotSavart)
+    """Particle-particle Biot-Savart forces ``[biot_savart]``."""
+    body_force: BodyForce = field(default_factory=BodyForce)
+    """Fluid body force ``[body_force]``."""
+    output: Output = field(default_factory=Output)
+    """Output settings ``[output]``."""
+    description: str = ""
+    """Free text."""
+    derived: Derived = field(init=False, repr=False, compare=False)
+    """Derived numbers (see :class:`Derived`)."""
+
+    def __post_init__(self) -> None:
+        _set(self, "particles", tuple(self.particles))
+        _set(self, "materials", MappingProxyType(dict(self.materials)))
+        p = _Problems()
+        _check_types(self, p)
+        p.raise_if_any()
+        derived = _check_scene(self, p)
+        p.raise_if_any()
+        if derived is None:  # pragma: no cover - _check_scene reports why
+            raise SceneError([("", "scene could not be resolved")])
+        _set(self, "derived", derived)
+
+    def __hash__(self) -> int:
+        return hash(json.dumps(self.to_dict(), sort_keys=True))
+
+    @property
+    def has_particles(self) -> bool:
+        """Whether the scene has particles (explicit or packed)."""
+        return bool(self.particles) or self.packing is not None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The scene as nested dicts/lists of plain values (TOML/JSON-ready).
+
+        ``scene_from_dict(scene.to_dict()) == scene``; defaults are written out and
+        absent optional values (None) left out.
+        """
+        out: dict[str, Any] = {}
+        if self.description:
+            out["description"] = self.description
+        out["domain"] = {"kind": self.domain.KIND, **_plain(self.domain)}
+        out["fluid"] = _plain(self.fluid)
+        if self.lattice is not None:
+            out["lattice"] = _plain(self.lattice)
+        if self.particles:
+            out["particles"] = [_plain(pt) for pt in self.particles]
+        if self.packing is not None:
+            out["packing"] = _plain(self.packing)
+        if self.materials:
+            out["materials"] = {name: _plain(m) for name, m in self.materials.items()}
+        if self.dem is not None:
+            out["dem"] = _plain(self.dem)
+        fields_: dict[str, Any] = {}
+        if self.electric is not None:
+            fields_["electric"] = _plain(self.electric)
+        if self.magnetic is not None:
+            fields_["magnetic"] = _plain(self.magnetic)
+        if fields_:
+            out["fields"] = fields_
+        out["coulomb"] = _plain(self.coulomb)
+        out["biot_savart"] = _plain(self.biot_savart)
+        out["body_force"] = _plain(self.body_force)
+        out["run"] = _plain(self.run)
+        out["output"] = _plain(self.output)
+        return out
+
+
+def _plain(obj: Any) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        if not f.init:
+            continue
+        value = getattr(obj, f.name)
+        if value is None:
+            continue
+        out[f.name] = list(value) if isinstance(value, tuple) else value
+    return out
+
+
+_SECTION_TYPES: dict[str, tuple[type, ...]] = {
+    "domain": (BoxDomain, FractureDomain), "fluid": (Fluid,), "run": (Run,),
+    "coulomb": (Coulomb,), "biot_savart": (BiotSavart,), "body_force": (BodyForce,),
+    "output": (Output,),
+}
+_OPTIONAL_TYPES: dict[str, type] = {
+    "lattice": Lattice, "packing": Packing, "dem": Dem, "electric": ElectricField,
+    "magnetic": MagneticField,
+}
+_SECTION_PATHS = {"electric": "fields.electric", "magnetic": "fields.magnetic"}
+
+
+def _check_types(scene: Scene, p: _Problems) -> None:
+    """Each field of a directly built Scene has the section type it must have."""
+    for name, types in _SECTION_TYPES.items():
+        value = getattr(scene, name)
+        if not isinstance(value, types):
+            allowed = " or ".join(t.__name__ for t in types)
+            p.add(name, f"must be a {allowed}, got {_show(value)}")
+    for name, type_ in _OPTIONAL_TYPES.items():
+        value = getattr(scene, name)
+        if value is not None and not isinstance(value, type_):
+            p.add(_SECTION_PATHS.get(name, name),
+                  f"must be a {type_.__name__} or None, got {_show(value)}")
+    for i, pt in enumerate(scene.particles):
+        if not isinstance(pt, Particle):
+            p.add(f"particles[{i}]", f"must be a Particle, got {_show(pt)}")
+    for key, m in scene.materials.items():
+        if not isinstance(key, str) or not key:
+            p.add("materials", f"names must be non-empty strings, got {key!r}")
+        if not isinstance(m, Material):
+            p.add(f"materials.{key}", f"must be a Material, got {_show(m)}")
+    if not isinstance(scene.description, str):
+        p.add("description", f"must be a string, got {_show(scene.description)}")
+
+
+def _check_scene(s: Scene, p: _Problems) -> Derived | None:
+    """Cross-section checks; returns the derived numbers, or None if a problem blocks them."""
+    fluid, lat, dom = s.fluid, s.lattice, s.domain
+    extent = dom.extent_m
+    nu = fluid.kinematic_viscosity_m2_s
+
+    # fluid <-> lattice <-> body force
+    tau = lbm_dt = None
+    nodes: tuple[int, int, int] | None = None
+    if fluid.enabled:
+        if lat is None:
+            p.add("lattice", "missing (required when fluid.enabled = true)")
+        else:
+            assert nu is not None
+            if lat.tau is not None:
+                tau = lat.tau
+                lbm_dt = (tau - 0.5) * lat.dx_m ** 2 / (3.0 * nu)
+            else:
+                assert lat.dt_s is not None
+                lbm_dt = lat.dt_s
+                tau = 0.5 + 3.0 * nu * lbm_dt / lat.dx_m ** 2
+            counts: list[int] = []
+            if isinstance(dom, FractureDomain):
+                counts = _fracture_nodes(p, dom, lat.dx_m)
+            else:
+                for axis, length in zip("xyz", extent, strict=True):
+                    ratio = length / lat.dx_m
+                    n = round(ratio)
+                    if abs(ratio - n) > _WHOLE_RTOL * max(ratio, 1.0) or n < 3:
+                        p.add("lattice.dx_m", f"the {axis} extent {length:g} m of "
+                              f"domain.size_m must be a whole number (>= 3) of lattice "
+                              f"spacings dx = {lat.dx_m:g} m; it is {ratio:.6g}")
+                    counts.append(n)
+            nodes = (counts[0], counts[1], counts[2]) if len(counts) == 3 else None
+    else:
+        if lat is not None:
+            p.add("lattice", "not allowed when fluid.enabled = false (a DEM-only scene has "
+                  "no lattice); remove the section")
+        if any(s.body_force.acceleration_m_s2):
+            p.add("body_force.acceleration_m_s2", "drives the fluid, but fluid.enabled = "
+                  "false; remove it")
+        if s.output.fields_interval:
+            p.add("output.fields_interval", "must be 0 when fluid.enabled = false (there "
+                  f"are no fluid fields), got {s.output.fields_interval}")
+
+    # materials and particles
+    def check_material(path: str, name: str | None) -> None:
+        if name is not None and name not in s.materials:
+            known = ", ".join(sorted(s.materials)) or "none defined"
+            p.add(path, f"unknown material {name!r} (defined in [materials]: {known})")
+
+    if s.particles and s.packing is not None:
+        p.add("packing", "give either [[particles]] or [packing], not both")
+    if s.has_particles:
+        if dom.wall_material is None:
+            p.add("domain.wall_material", "missing (required when there are particles)")
+        check_material("domain.wall_material", dom.wall_material)
+        if s.dem is None:
+            p.add("dem", "missing (required when there are particles)")
+    for i, pt in enumerate(s.particles):
+        check_material(f"particles[{i}].material", pt.material)
+        if isinstance(dom, FractureDomain):
+            _check_in_slot(p, f"particles[{i}].position_m", pt.position_m,
+                           0.5 * pt.diameter_m, dom)
+        else:
+            _check_inside(p, f"particles[{i}].position_m", pt.position_m, 0.5 * pt.diameter_m,
+                          extent, dom.periodic)
+    _check_overlaps(p, s.particles)
+    if s.packing is not None:
+        check_material("packing.material", s.packing.material)
+        if not isinstance(dom, FractureDomain):
+            p.add("packing", f'needs [domain] kind = "fracture" (the packer fills a fracture '
+                  f'slot), got kind = "{dom.KIND}"; give [[particles]] instead')
+        elif s.packing.diameter_m is not None:
+            _check_packing_fits(p, s.packing.diameter_m, dom)
+
+    # DEM stepping
+    dem_substeps = 1
+    dem_dt: float | None = None
+    dem = s.dem
+    if dem is not None:
+        if fluid.enabled:
+            if dem.substeps is None and dem.dt_s is None:
+                p.add("dem.substeps", "give one of substeps and dt_s (with a fluid)")
+            elif lbm_dt is not None:
+                if dem.substeps is not None:
+                    dem_substeps = dem.substeps
+                else:
+                    assert dem.dt_s is not None
+                    ratio = lbm_dt / dem.dt_s
+                    dem_substeps = max(1, round(ratio))
+                    if abs(ratio - round(ratio)) > _WHOLE_RTOL * max(ratio, 1.0) or ratio < 1:
+                        p.add("dem.dt_s", f"the LBM step {lbm_dt:.6g} s must be a whole number "
+                              f"(>= 1) of DEM steps; dt_LBM / dt_DEM = {ratio:.6g}")
+                dem_dt = lbm_dt / dem_substeps
+        else:
+            if dem.substeps is not None:
+                p.add("dem.substeps", "not allowed when fluid.enabled = false (no LBM step "
+                      "to divide); give dem.dt_s")
+            if dem.dt_s is None:
+                p.add("dem.dt_s", "missing (required when fluid.enabled = false)")
+            dem_dt = dem.dt_s
+    elif not fluid.enabled:
+        p.add("dem", "missing (a DEM-only scene needs dem.dt_s)")
+    em_interval = dem_substeps
+    if dem is not None and dem.em_interval is not None:
+        em_interval = dem.em_interval
+        if fluid.enabled and dem_substeps % em_interval and em_interval % dem_substeps:
+            p.add("dem.em_interval", f"must divide dem substeps N = {dem_substeps} or be a "
+                  f"multiple of it (so EM updates fall on coupled steps), got {em_interval}")
+    if dem is not None and dem_dt is not None:
+        _check_rayleigh(p, s, dem_dt, dem.rayleigh_fraction_limit)
+
+    # run duration
+    duration: float | None = None
+    if s.run.cycles is not None:
+        freq = s.electric.frequency_hz if s.electric is not None else 0.0
+        if freq <= 0.0:
+            p.add("run.cycles", "counts periods of fields.electric, which needs "
+                  f"frequency_hz > 0 (got {'no electric field' if s.electric is None else freq}"
+                  "); give run.seconds instead")
+        else:
+            duration = s.run.cycles / freq
+    else:
+        duration = s.run.seconds
+    step_dt = lbm_dt if fluid.enabled else dem_dt
+    n_steps = 0
+    if duration is not None and step_dt is not None:
+        n_steps = max(1, math.ceil(duration / step_dt - 1e-9))
+        if n_steps > s.run.max_steps:
+            p.add("run.max_steps", f"the run needs {n_steps:.3g} coupled steps of "
+                  f"{step_dt:.3g} s for {duration:.3g} s, more than max_steps = "
+                  f"{s.run.max_steps}; use a larger time step (tau further from 1/2, a "
+                  "coarser dx_m) or a shorter run, or raise run.max_steps")
+
+    # particle speed and lattice Mach estimate
+    speed = _speed_estimate(s)
+    mach = None
+    if lat is not None and lbm_dt is not None:
+        mach = lattice_mach(speed, lbm_dt, lat.dx_m)
+        problem = mach_problem(speed, mach, lat.mach_limit)
+        if problem is not None:
+            p.add("lattice.mach_limit", problem)
+
+    if p.items or duration is None or step_dt is None:
+        return None
+    return Derived(
+        kinematic_viscosity_m2_s=nu, tau=tau, lbm_dt_s=lbm_dt, nodes=nodes,
+        dem_substeps=dem_substeps, dem_dt_s=dem_dt, step_dt_s=step_dt,
+        em_interval=em_interval, duration_s=duration, n_steps=n_steps,
+        particle_speed_estimate_m_s=speed, mach_estimate=mach)
+
+
+def _check_inside(p: _Problems, path: str, pos: Vector, radius: float, extent: Vector,
+                  periodic: tuple[bool, bool, bool]) -> None:
+    bad = []
+    for axis, x, length, per in zip("xyz", pos, extent, periodic, strict=True):
+        if per:
+            if not 0.0 <= x < length:
+                bad.append(f"{axis} = {x:g} not in [0, {length:g}) (periodic)")
+        elif not radius <= x <= length - radius:
+            bad.append(f"{axis} = {x:g} not in [r, L - r] = [{radius:g}, {length - radius:g}]")
+    if bad:
+        p.add(path, "particle outside the domain: " + "; ".join(bad))
+
+
+def _fracture_nodes(p: _Problems, dom: FractureDomain, dx: float) -> list[int]:
+    """Lattice node counts ``[nx, ny, nz]`` of a fracture slot (:func:`lattice_frame`, one
+    solid layer below and above the walls), or [] after reporting why not."""
+    ok = True
+    for axis, length in (("x", dom.length_x_m), ("y", dom.length_y_m)):
+        ratio = length / dx
+        n = round(ratio)
+        if abs(ratio - n) > _WHOLE_RTOL * max(ratio, 1.0) or n < 3:
+            p.add("lattice.dx_m", f"the periodic {axis} length {length:g} m of "
+                  f"domain.length_{axis}_m must be a whole number (>= 3) of lattice "
+                  f"spacings dx = {dx:g} m; it is {ratio:.6g}")
+            ok = False
+    if not ok:
+        return []
+    (nz, ny, nx), _ = lattice_frame(dom.geometry, dx, solid_layers=1)
+    return [nx, ny, nz]
+
+
+def _check_in_slot(p: _Problems, path: str, pos: Vector, radius: float,
+                   dom: FractureDomain) -> None:
+    """An explicit particle of a fracture scene: x, y in the periodic cell, the sphere
+    between the walls (exact distances to the wall triangles)."""
+    bad = [f"{axis} = {x:g} not in [0, {length:g}) (periodic)"
+           for axis, x, length in zip("xy", pos[:2], (dom.length_x_m, dom.length_y_m),
+                                      strict=True) if not 0.0 <= x < length]
+    if not bad:
+        g = dom.geometry
+        zlo = float(g.lower_wall_z(pos[0], pos[1]))
+        zhi = float(g.upper_wall_z(pos[0], pos[1]))
+        dlo, dhi = wall_distances_m(g, np.array([pos]), reach_m=max(radius, 1e-300))
+        if not zlo < pos[2] < zhi or dlo[0] < radius or dhi[0] < radius:
+            bad.append(f"the sphere (z = {pos[2]:g}, radius {radius:g}) must lie between the "
+                       f"walls (z from {zlo:g} to {zhi:g} at its x, y; distances "
+                       f"{min(float(dlo[0]), radius):g} and {min(float(dhi[0]), radius):g})")
+    if bad:
+        p.add(path, "particle outside the fracture slot: " + "; ".join(bad))
+
+
+def _check_packing_fits(p: _Problems, diameter: float, dom: FractureDomain) -> None:
+    """The limits of :func:`coupling.fracture.pack_fracture`, reported up front."""
+    g = dom.geometry
+    if diameter >= g.min_gap_m:
+        p.add("packing.diameter_m", f"must be smaller than the smallest wall gap "
+              f"{g.min_gap_m:g} m of the domain, got {diameter:g}")
+    lmin = min(dom.length_x_m, dom.length_y_m)
+    if 3.0 * diameter > lmin:
+        p.add("packing.diameter_m", f"must be <= min(length_x_m, length_y_m) / 3 = "
+              f"{lmin / 3.0:g} (periodic neighbour lists), got {diameter:g}")
+    share = math.pi * diameter ** 3 / 6.0 / fluid_volume_m3(g)
+    if share > 0.01:
+        p.add("packing.diameter_m", f"one sphere is {share:.4f} of the slot volume; at most "
+              f"0.01 is allowed so rounding the sphere count keeps the solid fraction "
+              f"within 0.005 of the target, got diameter {diameter:g}")
+
+
+def _check_overlaps(p: _Problems, particles: Sequence[Particle]) -> None:
+    """Explicit particles must not overlap (pairwise; explicit lists are short)."""
+    for j in range(1, len(particles)):
+        pj = particles[j]
+        for i in range(j):
+            pi = particles[i]
+            dist = math.dist(pi.position_m, pj.position_m)
+            reach = 0.5 * (pi.diameter_m + pj.diameter_m)
+            if dist < reach:
+                p.add(f"particles[{j}].position_m", f"overlaps particles[{i}] (centre "
+                      f"distance {dist:.6g} m < sum of radii {reach:.6g} m)")
+
+
+def _check_rayleigh(p: _Problems, s: Scene, dem_dt: float, fraction: float) -> None:
+    """DEM step vs the Rayleigh time of the smallest, softest particle (cf. Eq. 13)."""
+    candidates = [(pt.material, 0.5 * pt.diameter_m, pt.density_kg_m3) for pt in s.particles]
+    if s.packing is not None and s.packing.diameter_m is not None:
+        candidates.append((s.packing.material, 0.5 * s.packing.diameter_m,
+                           s.packing.density_kg_m3))
+    times = [s.materials[m].rayleigh_time_s(r, rho) for m, r, rho in candidates
+             if m in s.materials]
+    if not times:
+        return
+    t_r = min(times)
+    if dem_dt > fraction * t_r:
+        key = "dem.dt_s" if s.dem is not None and s.dem.dt_s is not None else "dem.substeps"
+        p.add(key, f"the DEM time step {dem_dt:.4g} s is {dem_dt / t_r:.3g} of the smallest "
+              f"particle Rayleigh time {t_r:.4g} s, above rayleigh_fraction_limit = "
+              f"{fraction:g}; use more substeps (or a smaller dt_s)")
+
+
+def _speed_estimate(s: Scene) -> float:
+    """:func:`particle_speed_estimate` of the particles the scene file itself describes
+    (``[[particles]]`` and a ``[packing]`` with ``diameter_m``; a packing read from
+    ``state_path`` is not known before the driver loads it)."""
+    bodies = [(pt.diameter_m, pt.density_kg_m3, pt.charge_c, math.hypot(*pt.velocity_m_s))
+              for pt in s.particles]
+    if s.packing is not None and s.packing.diameter_m is not None:
+        bodies.append((s.packing.diameter_m, s.packing.density_kg_m3, s.packing.charge_c, 0.0))
+    return particle_speed_estimate(s, bodies)
