@@ -268,6 +268,18 @@ def test_out_of_range_values():
     assert "must be > 0" in problems["fluid.viscosity_pa_s"]
 
 
+def test_negative_poisson_ratio_liggghts_would_refuse():
+    """LIGGGHTS 3.8 ends the process on "0 <= poissonsRatio <= 0.5 required" (measured with
+    the standalone binary): the scene refuses what the material type alone would take."""
+    d = default_dict()
+    d["materials"]["quartz"]["poisson_ratio"] = -0.2
+    [(path, msg)] = problems_of(d)
+    assert path == "materials.quartz.poisson_ratio"
+    assert msg.startswith("must be >= 0 (LIGGGHTS") and msg.endswith("got -0.2")
+    d["materials"]["quartz"]["poisson_ratio"] = 0.0
+    assert scene_from_dict(d).materials["quartz"].poisson_ratio == 0.0
+
+
 def test_tau_at_or_below_half():
     d = default_dict()
     del d["lattice"]["dt_s"]

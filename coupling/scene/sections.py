@@ -344,7 +344,9 @@ class Lattice:
 
 
 #: Smallest Young's modulus LIGGGHTS 3.8 accepts in SI units without ``soft_particles``
-#: (global_properties.cpp: "youngsModulus >= 5e6 required for SI units").
+#: (global_properties.cpp: "youngsModulus >= 5e6 required for SI units").  It also ends the
+#: process for a negative Poisson's ratio ("0 <= poissonsRatio <= 0.5 required"), so a
+#: scene material needs ``0 <= poisson_ratio < 1/2``.
 LIGGGHTS_MIN_YOUNGS_MODULUS_PA = 5.0e6
 
 
@@ -355,7 +357,7 @@ class Material:
     youngs_modulus_pa: float
     """Young's modulus E [Pa]."""
     poisson_ratio: float
-    """Poisson's ratio, -1 < nu < 1/2."""
+    """Poisson's ratio, 0 <= nu < 1/2 (LIGGGHTS refuses negative ones)."""
     restitution: float
     """Coefficient of restitution e, 0 < e <= 1."""
     friction: float
@@ -368,7 +370,9 @@ class Material:
             p.add("youngs_modulus_pa", f"must be >= {LIGGGHTS_MIN_YOUNGS_MODULUS_PA:g} Pa "
                   "(LIGGGHTS 3.8 refuses softer materials in SI units and ends the process), "
                   f"got {self.youngs_modulus_pa:g}")
-        p.number("poisson_ratio", self.poisson_ratio, gt=-1.0, lt=0.5)
+        if p.number("poisson_ratio", self.poisson_ratio, lt=0.5) and self.poisson_ratio < 0.0:
+            p.add("poisson_ratio", "must be >= 0 (LIGGGHTS 3.8 refuses negative Poisson "
+                  f"ratios and ends the process), got {self.poisson_ratio:g}")
         p.number("restitution", self.restitution, gt=0.0, le=1.0)
         p.number("friction", self.friction, ge=0.0)
         p.raise_if_any()
