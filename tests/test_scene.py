@@ -101,7 +101,9 @@ def test_default_scene_is_physically_meaningful_and_cheap():
     assert d.mach_estimate < s.lattice.mach_limit
     # DEM step: integer substeps, a small fraction of the Rayleigh time
     assert d.dem_dt_s * d.dem_substeps == pytest.approx(d.lbm_dt_s, rel=1e-12)
-    t_r = s.materials[p.material].rayleigh_time_s(0.5 * p.diameter_m, p.density_kg_m3)
+    mat = s.materials[p.material]
+    t_r = analytic.rayleigh_time_step(0.5 * p.diameter_m, p.density_kg_m3,
+                                      mat.youngs_modulus_pa, mat.poisson_ratio)
     assert d.dem_dt_s <= 0.2 * t_r
 
 

@@ -14,6 +14,8 @@ import math
 from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
+from lbm import analytic
+
 if TYPE_CHECKING:
     from coupling.scene.validation import Scene
 
@@ -86,9 +88,11 @@ def particle_speed_estimate(s: Scene, bodies: Iterable[tuple[float, float, float
     ``bodies`` are ``(diameter_m, density_kg_m3, charge_c, initial_speed_m_s)`` tuples.
 
     With a fluid: the periodic steady state of a free sphere driven by q E0 sin(w t),
-    |U| = q E0 / sqrt(R^2 + w^2 M^2) (validation.md section 2, Landau & Lifshitz
-    section 24), or the Stokes terminal speed q E0 / (6 pi mu a) for a static field;
-    without a fluid the speed after one half period of free acceleration.  The start-up
+    the velocity amplitude of :func:`lbm.analytic.oscillating_sphere_response`
+    (|U| = q E0 / sqrt(R^2 + w^2 M^2), Landau & Lifshitz section 24), or the Stokes
+    terminal speed q E0 / (6 pi mu a) (:func:`lbm.analytic.stokes_terminal_speed`) for a
+    static field; without a fluid the largest speed of free acceleration from rest,
+    2 q E0 / (m w) after half a period (infinite for a static field).  The start-up
     transient can exceed the steady amplitude (up to about twice, inertia-dominated),
     which the run-time Mach guard catches.
     """
@@ -101,18 +105,15 @@ def particle_speed_estimate(s: Scene, bodies: Iterable[tuple[float, float, float
     for diameter, rho_p, q, v0 in bodies:
         a = 0.5 * diameter
         f0 = abs(q) * e0
-        m_p = 4.0 / 3.0 * math.pi * a ** 3 * rho_p
         if f0 == 0.0:
             u = 0.0
         elif rho_f is None or mu is None:
+            m_p = 4.0 / 3.0 * math.pi * a ** 3 * rho_p
             u = f0 / (m_p * omega) * 2.0 if omega > 0 else math.inf
         elif omega == 0.0:
-            u = f0 / (6.0 * math.pi * mu * a)
+            u = analytic.stokes_terminal_speed(f0, a, mu)
         else:
-            delta = math.sqrt(2.0 * mu / rho_f / omega)
-            r = 6.0 * math.pi * mu * a * (1.0 + a / delta)
-            m_f = 4.0 / 3.0 * math.pi * a ** 3 * rho_f
-            mass = m_p + 0.5 * m_f + 3.0 * math.pi * a ** 2 * rho_f * delta
-            u = f0 / math.sqrt(r ** 2 + (omega * mass) ** 2)
+            u = analytic.oscillating_sphere_response(
+                f0, omega, a, rho_p, rho_f, mu).velocity_amplitude_m_s
         best = max(best, u, v0)
     return best

@@ -378,16 +378,6 @@ class Material:
         p.raise_if_any()
         _floatify(self, ("youngs_modulus_pa", "poisson_ratio", "restitution", "friction"))
 
-    def rayleigh_time_s(self, radius_m: float, density_kg_m3: float) -> float:
-        """Rayleigh-wave time t_R = pi r sqrt(rho/G) / (0.1631 nu + 0.8766) [s].
-
-        The usual DEM stability scale for Hertz contacts (the paper's Eq. 13 with the
-        Hertz stiffness); G = E / (2 (1 + nu)) is the shear modulus.
-        """
-        shear = self.youngs_modulus_pa / (2.0 * (1.0 + self.poisson_ratio))
-        return (math.pi * radius_m * math.sqrt(density_kg_m3 / shear)
-                / (0.1631 * self.poisson_ratio + 0.8766))
-
 
 @dataclass(frozen=True)
 class Particle:
@@ -488,7 +478,7 @@ class Dem:
     once per coupled step); with a fluid, k must divide N or be a multiple of it."""
     rayleigh_fraction_limit: float = 0.2
     """Largest allowed DEM time step as a fraction of the smallest particle Rayleigh time
-    (:meth:`Material.rayleigh_time_s`)."""
+    (:func:`lbm.analytic.rayleigh_time_step`)."""
 
     def __post_init__(self) -> None:
         p = _Problems()

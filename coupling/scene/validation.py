@@ -43,6 +43,7 @@ from coupling.scene.sections import (
     Run,
     Vector,
 )
+from lbm.analytic import rayleigh_time_step
 
 __all__ = ["Scene"]
 
@@ -428,13 +429,15 @@ def _check_overlaps(p: _Problems, particles: Sequence[Particle]) -> None:
 
 
 def _check_rayleigh(p: _Problems, s: Scene, dem_dt: float, fraction: float) -> None:
-    """DEM step vs the Rayleigh time of the smallest, softest particle (cf. Eq. 13)."""
+    """DEM step vs the Rayleigh time (:func:`lbm.analytic.rayleigh_time_step`) of the
+    smallest, softest particle (cf. Eq. 13)."""
     candidates = [(pt.material, 0.5 * pt.diameter_m, pt.density_kg_m3) for pt in s.particles]
     if s.packing is not None and s.packing.diameter_m is not None:
         candidates.append((s.packing.material, 0.5 * s.packing.diameter_m,
                            s.packing.density_kg_m3))
-    times = [s.materials[m].rayleigh_time_s(r, rho) for m, r, rho in candidates
-             if m in s.materials]
+    times = [rayleigh_time_step(r, rho, s.materials[m].youngs_modulus_pa,
+                                s.materials[m].poisson_ratio)
+             for m, r, rho in candidates if m in s.materials]
     if not times:
         return
     t_r = min(times)
