@@ -150,6 +150,19 @@ def test_dataclasses_built_directly_equal_the_toml_scene():
     assert isinstance(direct.particles[0].density_kg_m3, float)   # ints normalised
 
 
+def test_directly_built_scene_keeps_the_liggghts_material_limits():
+    """A Material takes E = 1e6 Pa and nu = -0.1; a scene (LIGGGHTS) does not."""
+    soft = Material(youngs_modulus_pa=1e6, poisson_ratio=-0.1, restitution=0.9, friction=0.5)
+    with pytest.raises(SceneError) as info:
+        dataclasses.replace(bundled_scene(), materials={"quartz": soft})
+    assert [path for path, _ in info.value.problems] == [
+        "materials.quartz.youngs_modulus_pa", "materials.quartz.poisson_ratio"]
+    named = Material(name="quartz", density_kg_m3=2650.0, youngs_modulus_pa=1e9,
+                     poisson_ratio=0.17, restitution=0.9, friction=0.5)
+    s = dataclasses.replace(bundled_scene(), materials={"quartz": named})
+    assert s.to_dict()["materials"] == bundled_scene().to_dict()["materials"]
+
+
 def test_tau_given_derives_dt_by_eq8():
     d = default_dict()
     del d["lattice"]["dt_s"]

@@ -21,7 +21,7 @@ Sections (TOML tables) and the dataclass each one becomes:
 ``[lattice]``          :class:`Lattice` (required with a fluid, forbidden without)
 ``[[particles]]``      :class:`Particle`, one table per particle, or
 ``[packing]``          :class:`Packing`
-``[materials.NAME]``   :class:`Material`
+``[materials.NAME]``   :class:`~coupling.materials.Material` (its contact properties)
 ``[dem]``              :class:`Dem`
 ``[fields.electric]``  :class:`ElectricField`; ``[fields.magnetic]``: :class:`MagneticField`
 ``[coulomb]``          :class:`Coulomb`; ``[biot_savart]``: :class:`BiotSavart`
@@ -60,6 +60,7 @@ Modules
 Every public name of these modules but the last is importable from :mod:`coupling.scene`.
 """
 
+from coupling.materials import Material
 from coupling.scene.errors import SceneError
 from coupling.scene.estimates import (
     SKIN_MAX_FRACTION,
@@ -82,6 +83,7 @@ from coupling.scene.sections import (
     COULOMB_K_N_M2_C2,
     IMB_WEIGHTINGS,
     LIGGGHTS_MIN_YOUNGS_MODULUS_PA,
+    MATERIAL_KEYS,
     PRECISIONS,
     SOLID_OPERATORS,
     BiotSavart,
@@ -95,7 +97,6 @@ from coupling.scene.sections import (
     FractureDomain,
     Lattice,
     MagneticField,
-    Material,
     Output,
     Packing,
     Particle,
@@ -103,6 +104,7 @@ from coupling.scene.sections import (
     Vector,
     domain_from_geometry,
     geometry_from_domain,
+    material_problems,
 )
 from coupling.scene.validation import Scene
 
@@ -110,6 +112,7 @@ __all__ = [
     "COULOMB_K_N_M2_C2",
     "IMB_WEIGHTINGS",
     "LIGGGHTS_MIN_YOUNGS_MODULUS_PA",
+    "MATERIAL_KEYS",
     "PRECISIONS",
     "SKIN_MAX_FRACTION",
     "SKIN_MIN_FRACTION",
@@ -142,6 +145,7 @@ __all__ = [
     "lattice_mach",
     "load_scene",
     "mach_problem",
+    "material_problems",
     "neighbor_skin_m",
     "particle_speed_estimate",
     "scene_from_dict",

@@ -72,11 +72,8 @@ def packing_material(scene: Scene) -> Material:
     _fracture_scene(scene)
     if scene.packing is None:
         raise ValueError("packing: the scene has no [packing] section")
-    m = scene.materials[scene.packing.material]
     try:
-        return check_packing_material(Material(
-            youngs_modulus_pa=m.youngs_modulus_pa, poisson_ratio=m.poisson_ratio,
-            restitution=m.restitution, friction=m.friction))
+        return check_packing_material(scene.materials[scene.packing.material])
     except ValueError as err:
         raise ValueError(f"materials.{scene.packing.material}: the packer needs {err}") from None
 

@@ -17,9 +17,11 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from coupling.materials import Material
 from coupling.scene.errors import SceneError, _join, _Problems, _show
 from coupling.scene.sections import (
     _DOMAINS,
+    MATERIAL_KEYS,
     BiotSavart,
     BodyForce,
     Coulomb,
@@ -28,11 +30,11 @@ from coupling.scene.sections import (
     Fluid,
     Lattice,
     MagneticField,
-    Material,
     Output,
     Packing,
     Particle,
     Run,
+    material_problems,
 )
 from coupling.scene.validation import Scene
 
@@ -52,14 +54,14 @@ def _suggest(key: str, allowed: Sequence[str]) -> str:
     return f"unknown key ({hint}allowed: {', '.join(allowed)})"
 
 
-def _build(cls: type, data: Any, path: str, p: _Problems,
-           skip: Sequence[str] = ()) -> Any:
-    """Build section dataclass ``cls`` from a table, collecting every problem into ``p``."""
+def _table(data: Any, path: str, p: _Problems, allowed: Sequence[str],
+           required: Sequence[str], skip: Sequence[str] = ()) -> dict[str, Any] | None:
+    """The values of a section's table by key (arrays as tuples), checked against the
+    section's ``allowed`` and ``required`` keys, every problem into ``p``; None when the
+    section cannot be built from it (not a table, or a required key missing)."""
     if not isinstance(data, Mapping):
         p.add(path, f"must be a table (section), got {_show(data)}")
         return None
-    fields_ = [f for f in dataclasses.fields(cls) if f.init]
-    allowed = [f.name for f in fields_]
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         if key in skip:
@@ -68,18 +70,38 @@ def _build(cls: type, data: Any, path: str, p: _Problems,
             p.add(_join(path, str(key)), _suggest(str(key), allowed))
             continue
         kwargs[key] = tuple(value) if isinstance(value, list) else value
-    missing = [f.name for f in fields_ if f.name not in kwargs
-               and f.default is dataclasses.MISSING
-               and f.default_factory is dataclasses.MISSING]
+    missing = [name for name in required if name not in kwargs]
     for name in missing:
         p.add(_join(path, name), "missing (required)")
-    if missing:
+    return None if missing else kwargs
+
+
+def _build(cls: type, data: Any, path: str, p: _Problems,
+           skip: Sequence[str] = ()) -> Any:
+    """Build section dataclass ``cls`` from a table, collecting every problem into ``p``."""
+    fields_ = [f for f in dataclasses.fields(cls) if f.init]
+    required = [f.name for f in fields_ if f.default is dataclasses.MISSING
+                and f.default_factory is dataclasses.MISSING]
+    kwargs = _table(data, path, p, [f.name for f in fields_], required, skip)
+    if kwargs is None:
         return None
     try:
         return cls(**kwargs)
     except SceneError as err:
         p.items.extend(err.prefixed(path))
         return None
+
+
+def _build_material(data: Any, path: str, p: _Problems) -> Material | None:
+    """A ``[materials.NAME]`` table as a :class:`~coupling.materials.Material`, after the
+    scene's own checks of it (:func:`~coupling.scene.sections.material_problems`), so that
+    every problem is collected."""
+    kwargs = _table(data, path, p, MATERIAL_KEYS, MATERIAL_KEYS)
+    if kwargs is None:
+        return None
+    problems = material_problems(kwargs)
+    p.items.extend((_join(path, key), msg) for key, msg in problems)
+    return None if problems else Material(**kwargs)
 
 
 _TOP_KEYS = ("description", "domain", "fluid", "lattice", "particles", "packing", "materials",
@@ -191,7 +213,7 @@ def scene_from_dict(d: Mapping[str, Any], *, source: str | None = None) -> Scene
         blocked = True
     else:
         for name, item in raw_materials.items():
-            obj = _build(Material, item, f"materials.{name}", p)
+            obj = _build_material(item, f"materials.{name}", p)
             if obj is None:
                 blocked = True
             else:

@@ -9,16 +9,19 @@ sections are those of :class:`coupling.scene.validation.Scene`.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
 from coupling.fracture import FractureGeometry
+from coupling.materials import CONTACT_FIELDS
 from coupling.scene.errors import SceneError, _floatify, _Problems, _set
 
 __all__ = [
     "COULOMB_K_N_M2_C2",
     "IMB_WEIGHTINGS",
     "LIGGGHTS_MIN_YOUNGS_MODULUS_PA",
+    "MATERIAL_KEYS",
     "PRECISIONS",
     "SOLID_OPERATORS",
     "BiotSavart",
@@ -32,7 +35,6 @@ __all__ = [
     "FractureDomain",
     "Lattice",
     "MagneticField",
-    "Material",
     "Output",
     "Packing",
     "Particle",
@@ -40,6 +42,7 @@ __all__ = [
     "Vector",
     "domain_from_geometry",
     "geometry_from_domain",
+    "material_problems",
 ]
 
 #: Coulomb constant k = 1 / (4 pi eps0) [N m^2 C^-2], CODATA 2018 (the paper rounds to 9.0e9).
@@ -350,33 +353,32 @@ class Lattice:
 LIGGGHTS_MIN_YOUNGS_MODULUS_PA = 5.0e6
 
 
-@dataclass(frozen=True)
-class Material:
-    """Contact properties of a particle or wall material (LIGGGHTS hertz model)."""
+#: Keys of a ``[materials.NAME]`` table, all required: the contact properties of a
+#: :class:`coupling.materials.Material`.  Its optional ``name`` and ``density_kg_m3`` are no
+#: part of a scene: a scene material is named by its key and each particle has its density.
+MATERIAL_KEYS = CONTACT_FIELDS
 
-    youngs_modulus_pa: float
-    """Young's modulus E [Pa]."""
-    poisson_ratio: float
-    """Poisson's ratio, 0 <= nu < 1/2 (LIGGGHTS refuses negative ones)."""
-    restitution: float
-    """Coefficient of restitution e, 0 < e <= 1."""
-    friction: float
-    """Coulomb friction coefficient, >= 0."""
 
-    def __post_init__(self) -> None:
-        p = _Problems()
-        if p.number("youngs_modulus_pa", self.youngs_modulus_pa, gt=0.0) and \
-                self.youngs_modulus_pa < LIGGGHTS_MIN_YOUNGS_MODULUS_PA:
-            p.add("youngs_modulus_pa", f"must be >= {LIGGGHTS_MIN_YOUNGS_MODULUS_PA:g} Pa "
-                  "(LIGGGHTS 3.8 refuses softer materials in SI units and ends the process), "
-                  f"got {self.youngs_modulus_pa:g}")
-        if p.number("poisson_ratio", self.poisson_ratio, lt=0.5) and self.poisson_ratio < 0.0:
-            p.add("poisson_ratio", "must be >= 0 (LIGGGHTS 3.8 refuses negative Poisson "
-                  f"ratios and ends the process), got {self.poisson_ratio:g}")
-        p.number("restitution", self.restitution, gt=0.0, le=1.0)
-        p.number("friction", self.friction, ge=0.0)
-        p.raise_if_any()
-        _floatify(self, ("youngs_modulus_pa", "poisson_ratio", "restitution", "friction"))
+def material_problems(values: Mapping[str, Any]) -> list[tuple[str, str]]:
+    """Problems of a scene material's contact properties (:data:`MATERIAL_KEYS` -> value).
+
+    The ranges of :class:`coupling.materials.Material` in the words of the other scene
+    checks, and what LIGGGHTS 3.8 needs on top: ``E >=``
+    :data:`LIGGGHTS_MIN_YOUNGS_MODULUS_PA` and ``0 <= nu``.  Key paths are relative to the
+    material's table, e.g. ``("poisson_ratio", "must be < 0.5, got 0.5")``.
+    """
+    p = _Problems()
+    e, nu = values["youngs_modulus_pa"], values["poisson_ratio"]
+    if p.number("youngs_modulus_pa", e, gt=0.0) and e < LIGGGHTS_MIN_YOUNGS_MODULUS_PA:
+        p.add("youngs_modulus_pa", f"must be >= {LIGGGHTS_MIN_YOUNGS_MODULUS_PA:g} Pa "
+              "(LIGGGHTS 3.8 refuses softer materials in SI units and ends the process), "
+              f"got {e:g}")
+    if p.number("poisson_ratio", nu, lt=0.5) and nu < 0.0:
+        p.add("poisson_ratio", "must be >= 0 (LIGGGHTS 3.8 refuses negative Poisson "
+              f"ratios and ends the process), got {nu:g}")
+    p.number("restitution", values["restitution"], gt=0.0, le=1.0)
+    p.number("friction", values["friction"], ge=0.0)
+    return p.items
 
 
 @dataclass(frozen=True)

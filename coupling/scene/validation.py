@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from coupling.fracture import fluid_volume_m3, lattice_frame, wall_distances_m
+from coupling.materials import Material
 from coupling.scene.errors import SceneError, _Problems, _set, _show
 from coupling.scene.estimates import lattice_mach, mach_problem, particle_speed_estimate
 from coupling.scene.sections import (
@@ -36,12 +37,12 @@ from coupling.scene.sections import (
     FractureDomain,
     Lattice,
     MagneticField,
-    Material,
     Output,
     Packing,
     Particle,
     Run,
     Vector,
+    material_problems,
 )
 from lbm.analytic import rayleigh_time_step
 
@@ -66,7 +67,9 @@ class Scene:
     lattice: Lattice | None = None
     """The lattice ``[lattice]``; required with a fluid, None without."""
     materials: Mapping[str, Material] = field(default_factory=dict)
-    """Materials by name ``[materials.NAME]`` (read-only mapping)."""
+    """Materials by name ``[materials.NAME]`` (read-only mapping of
+    :class:`coupling.materials.Material`; only their contact properties are part of the
+    scene, see :data:`~coupling.scene.sections.MATERIAL_KEYS`)."""
     particles: tuple[Particle, ...] = ()
     """Explicit particles ``[[particles]]``, in id order (id = index)."""
     packing: Packing | None = None
@@ -128,7 +131,8 @@ class Scene:
         if self.packing is not None:
             out["packing"] = _plain(self.packing)
         if self.materials:
-            out["materials"] = {name: _plain(m) for name, m in self.materials.items()}
+            out["materials"] = {name: m.contact_properties()
+                                for name, m in self.materials.items()}
         if self.dem is not None:
             out["dem"] = _plain(self.dem)
         fields_: dict[str, Any] = {}
@@ -190,6 +194,9 @@ def _check_types(scene: Scene, p: _Problems) -> None:
             p.add("materials", f"names must be non-empty strings, got {key!r}")
         if not isinstance(m, Material):
             p.add(f"materials.{key}", f"must be a Material, got {_show(m)}")
+        else:
+            p.items.extend((f"materials.{key}.{k}", msg)
+                           for k, msg in material_problems(m.contact_properties()))
     if not isinstance(scene.description, str):
         p.add("description", f"must be a string, got {_show(scene.description)}")
 
