@@ -319,9 +319,10 @@ def pack_fracture(geometry: FractureGeometry, target_solid_fraction: float,
     seed_ = arguments.integer("seed", seed, ge=0)
     grav = arguments.real("gravity_m_s2", gravity_m_s2, ge=0)
     timeout = arguments.real("timeout_s", timeout_s, gt=0)
-    stages = arguments.integer("n_grow", n_grow, ge=1)
-    steps_grow = arguments.integer("grow_steps", grow_steps, ge=1)
-    steps_relax = arguments.integer("relax_steps", relax_steps, ge=1)
+    stages, steps_grow, steps_relax = (
+        arguments.integer(name, value, ge=1)
+        for name, value in (("n_grow", n_grow), ("grow_steps", grow_steps),
+                            ("relax_steps", relax_steps)))
     if d >= geometry.min_gap_m:
         raise ValueError(f"diameter_m must be smaller than the smallest wall gap "
                          f"{geometry.min_gap_m!r} m (aperture_m {geometry.aperture_m!r}), "

@@ -57,97 +57,21 @@ Modules
 :mod:`coupling.scene.fracture`
     the fracture run of a scene: its packed particles and the DEM deck's variables.
 
-Every public name of these modules but the last is importable from :mod:`coupling.scene`.
+The names in the ``__all__`` of each of these modules but the last, and
+:class:`~coupling.materials.Material`, are importable from :mod:`coupling.scene` too.
 """
 
 from coupling.materials import Material
-from coupling.scene.errors import SceneError
-from coupling.scene.estimates import (
-    SKIN_MAX_FRACTION,
-    SKIN_MIN_FRACTION,
-    SKIN_REBUILD_STEPS,
-    lattice_mach,
-    mach_problem,
-    neighbor_skin_m,
-    particle_speed_estimate,
-)
-from coupling.scene.parsing import (
-    bundled_scene,
-    bundled_scene_names,
-    bundled_scene_text,
-    load_scene,
-    scene_from_dict,
-    scene_from_toml,
-)
-from coupling.scene.sections import (
-    COULOMB_K_N_M2_C2,
-    IMB_WEIGHTINGS,
-    LIGGGHTS_MIN_YOUNGS_MODULUS_PA,
-    MATERIAL_KEYS,
-    PRECISIONS,
-    SOLID_OPERATORS,
-    BiotSavart,
-    BodyForce,
-    BoxDomain,
-    Coulomb,
-    Dem,
-    Derived,
-    ElectricField,
-    Fluid,
-    FractureDomain,
-    Lattice,
-    MagneticField,
-    Output,
-    Packing,
-    Particle,
-    Run,
-    Vector,
-    domain_from_geometry,
-    geometry_from_domain,
-    material_problems,
-)
-from coupling.scene.validation import Scene
+from coupling.scene import errors, estimates, parsing, sections, validation
+from coupling.scene.errors import *
+from coupling.scene.estimates import *
+from coupling.scene.parsing import *
+from coupling.scene.sections import *
+from coupling.scene.validation import *
 
-__all__ = [
-    "COULOMB_K_N_M2_C2",
-    "IMB_WEIGHTINGS",
-    "LIGGGHTS_MIN_YOUNGS_MODULUS_PA",
-    "MATERIAL_KEYS",
-    "PRECISIONS",
-    "SKIN_MAX_FRACTION",
-    "SKIN_MIN_FRACTION",
-    "SKIN_REBUILD_STEPS",
-    "SOLID_OPERATORS",
-    "BiotSavart",
-    "BodyForce",
-    "BoxDomain",
-    "Coulomb",
-    "Dem",
-    "Derived",
-    "ElectricField",
-    "Fluid",
-    "FractureDomain",
-    "Lattice",
-    "MagneticField",
-    "Material",
-    "Output",
-    "Packing",
-    "Particle",
-    "Run",
-    "Scene",
-    "SceneError",
-    "Vector",
-    "bundled_scene",
-    "bundled_scene_names",
-    "bundled_scene_text",
-    "domain_from_geometry",
-    "geometry_from_domain",
-    "lattice_mach",
-    "load_scene",
-    "mach_problem",
-    "material_problems",
-    "neighbor_skin_m",
-    "particle_speed_estimate",
-    "scene_from_dict",
-    "scene_from_toml",
-]
+__all__ = ["Material"]
+__all__ += errors.__all__
+__all__ += estimates.__all__
+__all__ += parsing.__all__
+__all__ += sections.__all__
+__all__ += validation.__all__

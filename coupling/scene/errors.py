@@ -67,6 +67,14 @@ class _Problems:
         if self.items:
             raise SceneError(self.items)
 
+    def exactly_one(self, first: str, first_value: Any, second: str, second_value: Any,
+                    why: str = "") -> None:
+        """A problem at ``first`` unless exactly one of two optional values is given (not
+        None); ``why`` is put after the two names in the message."""
+        if (first_value is None) == (second_value is None):
+            given = "both" if first_value is not None else "neither"
+            self.add(first, f"give exactly one of {first} and {second}{why}, got {given}")
+
     # -- typed checks; each returns True when the value has the right type (and is finite)
     def number(self, path: str, value: Any, *, gt: float | None = None,
                ge: float | None = None, lt: float | None = None, le: float | None = None,

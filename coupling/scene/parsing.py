@@ -18,24 +18,8 @@ from pathlib import Path
 from typing import Any
 
 from coupling.materials import Material
+from coupling.scene import sections
 from coupling.scene.errors import SceneError, _join, _Problems, _show
-from coupling.scene.sections import (
-    _DOMAINS,
-    MATERIAL_KEYS,
-    BiotSavart,
-    BodyForce,
-    Coulomb,
-    Dem,
-    ElectricField,
-    Fluid,
-    Lattice,
-    MagneticField,
-    Output,
-    Packing,
-    Particle,
-    Run,
-    material_problems,
-)
 from coupling.scene.validation import Scene
 
 __all__ = [
@@ -79,7 +63,7 @@ def _table(data: Any, path: str, p: _Problems, allowed: Sequence[str],
 def _build(cls: type, data: Any, path: str, p: _Problems,
            skip: Sequence[str] = ()) -> Any:
     """Build section dataclass ``cls`` from a table, collecting every problem into ``p``."""
-    fields_ = [f for f in dataclasses.fields(cls) if f.init]
+    fields_ = sections.section_fields(cls)
     required = [f.name for f in fields_ if f.default is dataclasses.MISSING
                 and f.default_factory is dataclasses.MISSING]
     kwargs = _table(data, path, p, [f.name for f in fields_], required, skip)
@@ -96,10 +80,10 @@ def _build_material(data: Any, path: str, p: _Problems) -> Material | None:
     """A ``[materials.NAME]`` table as a :class:`~coupling.materials.Material`, after the
     scene's own checks of it (:func:`~coupling.scene.sections.material_problems`), so that
     every problem is collected."""
-    kwargs = _table(data, path, p, MATERIAL_KEYS, MATERIAL_KEYS)
+    kwargs = _table(data, path, p, sections.MATERIAL_KEYS, sections.MATERIAL_KEYS)
     if kwargs is None:
         return None
-    problems = material_problems(kwargs)
+    problems = sections.material_problems(kwargs)
     p.items.extend((_join(path, key), msg) for key, msg in problems)
     return None if problems else Material(**kwargs)
 
@@ -158,27 +142,27 @@ def scene_from_dict(d: Mapping[str, Any], *, source: str | None = None) -> Scene
         blocked = True
     else:
         kind = dom.get("kind")
+        kinds = ", ".join(map(repr, sections.DOMAINS))
         if kind is None:
-            p.add("domain.kind", f"missing (required: one of {', '.join(map(repr, _DOMAINS))})")
+            p.add("domain.kind", f"missing (required: one of {kinds})")
             blocked = True
-        elif kind not in _DOMAINS:
-            p.add("domain.kind", f"unknown option {kind!r} (allowed: "
-                  f"{', '.join(map(repr, _DOMAINS))})")
+        elif kind not in sections.DOMAINS:
+            p.add("domain.kind", f"unknown option {kind!r} (allowed: {kinds})")
             blocked = True
         else:
-            obj = _build(_DOMAINS[kind], dom, "domain", p, skip=("kind",))
+            obj = _build(sections.DOMAINS[kind], dom, "domain", p, skip=("kind",))
             blocked |= obj is None
             parts["domain"] = obj
 
-    section("fluid", Fluid, True)
-    section("lattice", Lattice, False)
-    section("packing", Packing, False)
-    section("dem", Dem, False)
-    section("coulomb", Coulomb, False)
-    section("biot_savart", BiotSavart, False)
-    section("body_force", BodyForce, False)
-    section("run", Run, True)
-    section("output", Output, False)
+    section("fluid", sections.Fluid, True)
+    section("lattice", sections.Lattice, False)
+    section("packing", sections.Packing, False)
+    section("dem", sections.Dem, False)
+    section("coulomb", sections.Coulomb, False)
+    section("biot_savart", sections.BiotSavart, False)
+    section("body_force", sections.BodyForce, False)
+    section("run", sections.Run, True)
+    section("output", sections.Output, False)
 
     fields_ = d.get("fields", {})
     if not isinstance(fields_, Mapping):
@@ -188,10 +172,10 @@ def scene_from_dict(d: Mapping[str, Any], *, source: str | None = None) -> Scene
         for key in fields_:
             if key not in ("electric", "magnetic"):
                 p.add(f"fields.{key}", _suggest(str(key), ("electric", "magnetic")))
-        section("electric", ElectricField, False, "fields.electric", fields_)
-        section("magnetic", MagneticField, False, "fields.magnetic", fields_)
+        section("electric", sections.ElectricField, False, "fields.electric", fields_)
+        section("magnetic", sections.MagneticField, False, "fields.magnetic", fields_)
 
-    particles: list[Particle] = []
+    particles: list[sections.Particle] = []
     raw_particles = d.get("particles", [])
     if not isinstance(raw_particles, list | tuple):
         p.add("particles", f"must be an array of tables [[particles]], got "
@@ -199,7 +183,7 @@ def scene_from_dict(d: Mapping[str, Any], *, source: str | None = None) -> Scene
         blocked = True
     else:
         for i, item in enumerate(raw_particles):
-            obj = _build(Particle, item, f"particles[{i}]", p)
+            obj = _build(sections.Particle, item, f"particles[{i}]", p)
             if obj is None:
                 blocked = True
             else:

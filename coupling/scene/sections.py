@@ -8,6 +8,7 @@ sections are those of :class:`coupling.scene.validation.Scene`.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -19,6 +20,7 @@ from coupling.scene.errors import SceneError, _floatify, _Problems, _set
 
 __all__ = [
     "COULOMB_K_N_M2_C2",
+    "DOMAINS",
     "IMB_WEIGHTINGS",
     "LIGGGHTS_MIN_YOUNGS_MODULUS_PA",
     "MATERIAL_KEYS",
@@ -43,12 +45,22 @@ __all__ = [
     "domain_from_geometry",
     "geometry_from_domain",
     "material_problems",
+    "section_fields",
 ]
 
 #: Coulomb constant k = 1 / (4 pi eps0) [N m^2 C^-2], CODATA 2018 (the paper rounds to 9.0e9).
 COULOMB_K_N_M2_C2 = 8.9875517923e9
 
 Vector = tuple[float, float, float]
+
+
+def section_fields(section: Any) -> list[dataclasses.Field[Any]]:
+    """The fields of a section dataclass (or instance) that its constructor takes, in the
+    constructor's order: positional ones first, then keyword-only ones.  This is the order
+    of the section's keys in messages and in :meth:`~coupling.scene.validation.Scene.to_dict`.
+    """
+    init = [f for f in dataclasses.fields(section) if f.init]
+    return [f for f in init if not f.kw_only] + [f for f in init if f.kw_only]
 
 
 @dataclass(frozen=True)
@@ -209,7 +221,8 @@ class FractureDomain:
         return ("lower", "upper")
 
 
-_DOMAINS: dict[str, type] = {BoxDomain.KIND: BoxDomain, FractureDomain.KIND: FractureDomain}
+#: The domain dataclass of each ``[domain] kind``.
+DOMAINS: dict[str, type] = {BoxDomain.KIND: BoxDomain, FractureDomain.KIND: FractureDomain}
 
 
 def geometry_from_domain(domain: FractureDomain) -> FractureGeometry:
@@ -329,9 +342,7 @@ class Lattice:
     def __post_init__(self) -> None:
         p = _Problems()
         p.number("dx_m", self.dx_m, gt=0.0)
-        if (self.tau is None) == (self.dt_s is None):
-            p.add("tau", "give exactly one of tau and dt_s (the other follows from Eq. 8), "
-                  f"got {'both' if self.tau is not None else 'neither'}")
+        p.exactly_one("tau", self.tau, "dt_s", self.dt_s, " (the other follows from Eq. 8)")
         if self.tau is not None and p.number("tau", self.tau) and self.tau <= 0.5:
             p.add("tau", f"must be > 1/2 (Eq. 8: the viscosity (tau - 1/2)/3 must be "
                   f"positive), got {self.tau!r}")
@@ -495,20 +506,23 @@ class Dem:
 
 
 @dataclass(frozen=True)
-class ElectricField:
-    """Uniform applied electric field E(t) = amplitude sin(2 pi f t + phase) (Eq. 22)."""
+class _UniformField:
+    """A uniform applied field ``amplitude sin(2 pi f t + phase)`` (Eq. 22).
 
-    amplitude_n_c: Vector
-    """Amplitude vector [N C^-1] (= V m^-1)."""
-    frequency_hz: float = 0.0
+    A subclass adds the amplitude vector, the field :attr:`AMPLITUDE` names; it comes
+    first (see :func:`section_fields`), frequency and phase are keyword-only.
+    """
+
+    AMPLITUDE: ClassVar[str]
+    frequency_hz: float = field(default=0.0, kw_only=True)
     """Frequency f [Hz], >= 0 (0: static field amplitude sin(phase))."""
-    phase_rad: float = 0.0
+    phase_rad: float = field(default=0.0, kw_only=True)
     """Phase [rad] at t = 0."""
 
     def __post_init__(self) -> None:
         p = _Problems()
-        if p.vector("amplitude_n_c", self.amplitude_n_c):
-            _floatify(self, (), ("amplitude_n_c",))
+        if p.vector(self.AMPLITUDE, getattr(self, self.AMPLITUDE)):
+            _floatify(self, (), (self.AMPLITUDE,))
         p.number("frequency_hz", self.frequency_hz, ge=0.0)
         p.number("phase_rad", self.phase_rad)
         p.raise_if_any()
@@ -516,24 +530,21 @@ class ElectricField:
 
 
 @dataclass(frozen=True)
-class MagneticField:
+class ElectricField(_UniformField):
+    """Uniform applied electric field E(t) = amplitude sin(2 pi f t + phase) (Eq. 22)."""
+
+    AMPLITUDE: ClassVar[str] = "amplitude_n_c"
+    amplitude_n_c: Vector
+    """Amplitude vector [N C^-1] (= V m^-1)."""
+
+
+@dataclass(frozen=True)
+class MagneticField(_UniformField):
     """Uniform applied magnetic field B(t) = amplitude sin(2 pi f t + phase) (Eq. 22)."""
 
+    AMPLITUDE: ClassVar[str] = "amplitude_t"
     amplitude_t: Vector
     """Amplitude vector [T]."""
-    frequency_hz: float = 0.0
-    """Frequency f [Hz], >= 0 (0: static field amplitude sin(phase))."""
-    phase_rad: float = 0.0
-    """Phase [rad] at t = 0."""
-
-    def __post_init__(self) -> None:
-        p = _Problems()
-        if p.vector("amplitude_t", self.amplitude_t):
-            _floatify(self, (), ("amplitude_t",))
-        p.number("frequency_hz", self.frequency_hz, ge=0.0)
-        p.number("phase_rad", self.phase_rad)
-        p.raise_if_any()
-        _floatify(self, ("frequency_hz", "phase_rad"))
 
 
 @dataclass(frozen=True)
@@ -599,9 +610,7 @@ class Run:
     def __post_init__(self) -> None:
         p = _Problems()
         p.integer("max_steps", self.max_steps, ge=1)
-        if (self.cycles is None) == (self.seconds is None):
-            p.add("cycles", "give exactly one of cycles and seconds, got "
-                  f"{'both' if self.cycles is not None else 'neither'}")
+        p.exactly_one("cycles", self.cycles, "seconds", self.seconds)
         p.number("cycles", self.cycles, gt=0.0, optional=True)
         p.number("seconds", self.seconds, gt=0.0, optional=True)
         p.raise_if_any()

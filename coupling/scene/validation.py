@@ -11,7 +11,6 @@ numbers go to :attr:`Scene.derived`.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -43,6 +42,7 @@ from coupling.scene.sections import (
     Run,
     Vector,
     material_problems,
+    section_fields,
 )
 from lbm.analytic import rayleigh_time_step
 
@@ -152,9 +152,7 @@ class Scene:
 
 def _plain(obj: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    for f in dataclasses.fields(obj):
-        if not f.init:
-            continue
+    for f in section_fields(obj):
         value = getattr(obj, f.name)
         if value is None:
             continue
