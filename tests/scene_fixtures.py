@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 #: A small coupled scene: 2.4 mm water box on 16^3 nodes (dx = 150 um), one quartz-like
@@ -21,3 +22,23 @@ SMALL_CHARGED_BOX: dict[str, Any] = {
     "fields": {"electric": {"amplitude_n_c": [1e9, 0.0, 0.0], "frequency_hz": 50.0}},
     "output": {"particles_interval": 1},
 }
+
+#: DEM step of the DEM-only variants of SMALL_CHARGED_BOX [s]: the coupled scene's DEM step,
+#: 0.9 ms / 200 substeps.
+DEM_ONLY_DT_S = 4.5e-6
+
+
+def with_sections(base: dict[str, Any], **changes: Any) -> dict[str, Any]:
+    """A deep copy of ``base`` with top-level sections replaced by (copies of) ``changes``."""
+    d = copy.deepcopy(base)
+    d.update(copy.deepcopy(changes))
+    return d
+
+
+def without_fluid(d: dict[str, Any]) -> dict[str, Any]:
+    """``d``, changed in place: no fluid and no lattice, stepped by DEM steps of
+    :data:`DEM_ONLY_DT_S` (a DEM-only scene)."""
+    d.pop("lattice")
+    d["fluid"] = {"enabled": False}
+    d["dem"] = {"dt_s": DEM_ONLY_DT_S}
+    return d

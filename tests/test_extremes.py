@@ -1,4 +1,4 @@
-"""Stability at the extremes (issue 7): every case ends in a correct result or a clear
+"""Stability at the extremes: every case ends in a correct result or a clear
 refusal, never NaN output or a hang.
 
 Lattices are tiny (8^3-16^3 nodes, or 1-D shear waves on (N, 2, 2) nodes) and runs short.
@@ -7,7 +7,6 @@ Most coupled scenes use a 2.4 mm box on 16^3 nodes.
 
 from __future__ import annotations
 
-import copy
 import math
 import subprocess
 import sys
@@ -17,7 +16,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from scene_fixtures import SMALL_CHARGED_BOX
+from scene_fixtures import SMALL_CHARGED_BOX, with_sections, without_fluid
 
 from coupling.scene import SceneError, scene_from_dict
 from lbm.imb import IMBCoupling
@@ -30,18 +29,12 @@ DT_LBM_S = 9e-4
 
 def scene_dict(**changes: Any) -> dict[str, Any]:
     """A deep copy of BASE with top-level sections replaced."""
-    d = copy.deepcopy(BASE)
-    d.update(copy.deepcopy(changes))
-    return d
+    return with_sections(BASE, **changes)
 
 
 def dem_only_dict(**changes: Any) -> dict[str, Any]:
-    d = scene_dict(**changes)
-    d.pop("lattice")
-    d["fluid"] = {"enabled": False}
-    d.setdefault("dem", {})
-    d["dem"] = {"dt_s": 4.5e-6}
-    return d
+    """:func:`scene_dict` without fluid (DEM steps of 4.5 us, ten LBM steps' time)."""
+    return without_fluid(scene_dict(**changes))
 
 
 def run_scene(d: dict[str, Any], out: Path, **kw: Any):

@@ -1,4 +1,4 @@
-"""Model only what a scene requires (issue 7): each solver part and force term is built
+"""Model only what a scene requires: each solver part and force term is built
 and computed only when the scene needs it, and the run summary says which were active and
 how long each took.
 
@@ -8,7 +8,6 @@ d = 0.6 mm sphere, 200 DEM substeps), run for a few steps.
 
 from __future__ import annotations
 
-import copy
 import json
 import subprocess
 import sys
@@ -18,7 +17,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from scene_fixtures import SMALL_CHARGED_BOX
+from scene_fixtures import DEM_ONLY_DT_S, SMALL_CHARGED_BOX, with_sections, without_fluid
 
 from coupling.scene import scene_from_dict
 
@@ -28,17 +27,13 @@ EM_TERMS = {"lorentz_e", "lorentz_b", "coulomb", "biot_savart"}
 
 
 def scene_dict(**changes: Any) -> dict[str, Any]:
-    d = copy.deepcopy(BASE)
-    d.update(copy.deepcopy(changes))
-    return d
+    return with_sections(BASE, **changes)
 
 
 def dem_only(**changes: Any) -> dict[str, Any]:
-    d = scene_dict(**changes)
-    d.pop("lattice")
-    d["fluid"] = {"enabled": False}
-    d["dem"] = {"dt_s": 4.5e-6}
-    d["run"] = {"seconds": 50 * 4.5e-6}
+    """:func:`scene_dict` without fluid, run for 50 DEM steps."""
+    d = without_fluid(scene_dict(**changes))
+    d["run"] = {"seconds": 50 * DEM_ONLY_DT_S}
     return d
 
 

@@ -45,6 +45,13 @@ def paths_of(d: dict) -> list[str]:
     return [path for path, _ in problems_of(d)]
 
 
+def assert_mentions(d: dict, expected: list[tuple[str, str]]) -> None:
+    """For each ``(path, words)``: the scene ``d`` has a problem at ``path`` saying ``words``."""
+    problems = dict(problems_of(d))
+    for path, words in expected:
+        assert words in problems[path], (path, problems.get(path))
+
+
 def test_scene_error_is_value_error():
     assert issubclass(SceneError, ValueError)
 
@@ -262,12 +269,13 @@ def test_wrong_types():
     d["output"]["vtk"] = "yes"
     d["fields"]["electric"]["amplitude_n_c"] = [1e9, 0]
     d["particles"][0]["charge_c"] = True
-    problems = dict(problems_of(d))
-    assert "must be a number, got '0.5 mm' (str)" in problems["particles[0].diameter_m"]
-    assert "must be an integer, got 2.5 (float)" in problems["dem.substeps"]
-    assert "must be true or false" in problems["output.vtk"]
-    assert "vector of 3 numbers" in problems["fields.electric.amplitude_n_c"]
-    assert "must be a number, got True (bool)" in problems["particles[0].charge_c"]
+    assert_mentions(d, [
+        ("particles[0].diameter_m", "must be a number, got '0.5 mm' (str)"),
+        ("dem.substeps", "must be an integer, got 2.5 (float)"),
+        ("output.vtk", "must be true or false"),
+        ("fields.electric.amplitude_n_c", "vector of 3 numbers"),
+        ("particles[0].charge_c", "must be a number, got True (bool)"),
+    ])
 
 
 def test_out_of_range_values():
@@ -317,11 +325,12 @@ def test_unknown_option_strings():
     d["lattice"]["precision"] = "float16"
     d["lattice"]["solid_operator"] = "bb"
     d["domain"]["kind"] = "sphere"
-    problems = dict(problems_of(d))
-    assert "unknown option 'float16'" in problems["lattice.precision"]
-    assert "'float32'" in problems["lattice.precision"]
-    assert "'nbb', 'sp', 'hbb'" in problems["lattice.solid_operator"]
-    assert "'box', 'fracture'" in problems["domain.kind"]
+    assert_mentions(d, [
+        ("lattice.precision", "unknown option 'float16'"),
+        ("lattice.precision", "'float32'"),
+        ("lattice.solid_operator", "'nbb', 'sp', 'hbb'"),
+        ("domain.kind", "'box', 'fracture'"),
+    ])
 
 
 def test_cycles_with_zero_frequency():
