@@ -2,7 +2,7 @@
 and computed only when the scene needs it, and the run summary says which were active and
 how long each took.
 
-The scenes are the small 2.4 mm box of ``tests/test_extremes.py`` (16^3 nodes, one
+The scenes are the small 2.4 mm box of ``tests/scene_fixtures.py`` (16^3 nodes, one
 d = 0.6 mm sphere, 200 DEM substeps), run for a few steps.
 """
 
