@@ -45,6 +45,13 @@ def paths_of(d: dict) -> list[str]:
     return [path for path, _ in problems_of(d)]
 
 
+def assert_mentions(d: dict, expected: list[tuple[str, str]]) -> None:
+    """For each ``(path, words)``: the scene ``d`` has a problem at ``path`` saying ``words``."""
+    problems = dict(problems_of(d))
+    for path, words in expected:
+        assert words in problems[path], (path, problems.get(path))
+
+
 def test_scene_error_is_value_error():
     assert issubclass(SceneError, ValueError)
 
@@ -101,7 +108,9 @@ def test_default_scene_is_physically_meaningful_and_cheap():
     assert d.mach_estimate < s.lattice.mach_limit
     # DEM step: integer substeps, a small fraction of the Rayleigh time
     assert d.dem_dt_s * d.dem_substeps == pytest.approx(d.lbm_dt_s, rel=1e-12)
-    t_r = s.materials[p.material].rayleigh_time_s(0.5 * p.diameter_m, p.density_kg_m3)
+    mat = s.materials[p.material]
+    t_r = analytic.rayleigh_time_step(0.5 * p.diameter_m, p.density_kg_m3,
+                                      mat.youngs_modulus_pa, mat.poisson_ratio)
     assert d.dem_dt_s <= 0.2 * t_r
 
 
@@ -146,6 +155,19 @@ def test_dataclasses_built_directly_equal_the_toml_scene():
     )
     assert direct == toml
     assert isinstance(direct.particles[0].density_kg_m3, float)   # ints normalised
+
+
+def test_directly_built_scene_keeps_the_liggghts_material_limits():
+    """A Material takes E = 1e6 Pa and nu = -0.1; a scene (LIGGGHTS) does not."""
+    soft = Material(youngs_modulus_pa=1e6, poisson_ratio=-0.1, restitution=0.9, friction=0.5)
+    with pytest.raises(SceneError) as info:
+        dataclasses.replace(bundled_scene(), materials={"quartz": soft})
+    assert [path for path, _ in info.value.problems] == [
+        "materials.quartz.youngs_modulus_pa", "materials.quartz.poisson_ratio"]
+    named = Material(name="quartz", density_kg_m3=2650.0, youngs_modulus_pa=1e9,
+                     poisson_ratio=0.17, restitution=0.9, friction=0.5)
+    s = dataclasses.replace(bundled_scene(), materials={"quartz": named})
+    assert s.to_dict()["materials"] == bundled_scene().to_dict()["materials"]
 
 
 def test_tau_given_derives_dt_by_eq8():
@@ -247,12 +269,13 @@ def test_wrong_types():
     d["output"]["vtk"] = "yes"
     d["fields"]["electric"]["amplitude_n_c"] = [1e9, 0]
     d["particles"][0]["charge_c"] = True
-    problems = dict(problems_of(d))
-    assert "must be a number, got '0.5 mm' (str)" in problems["particles[0].diameter_m"]
-    assert "must be an integer, got 2.5 (float)" in problems["dem.substeps"]
-    assert "must be true or false" in problems["output.vtk"]
-    assert "vector of 3 numbers" in problems["fields.electric.amplitude_n_c"]
-    assert "must be a number, got True (bool)" in problems["particles[0].charge_c"]
+    assert_mentions(d, [
+        ("particles[0].diameter_m", "must be a number, got '0.5 mm' (str)"),
+        ("dem.substeps", "must be an integer, got 2.5 (float)"),
+        ("output.vtk", "must be true or false"),
+        ("fields.electric.amplitude_n_c", "vector of 3 numbers"),
+        ("particles[0].charge_c", "must be a number, got True (bool)"),
+    ])
 
 
 def test_out_of_range_values():
@@ -266,6 +289,18 @@ def test_out_of_range_values():
     assert "must be < 0.5" in problems["materials.quartz.poisson_ratio"]
     assert "must be > 0" in problems["materials.quartz.restitution"]
     assert "must be > 0" in problems["fluid.viscosity_pa_s"]
+
+
+def test_negative_poisson_ratio_liggghts_would_refuse():
+    """LIGGGHTS 3.8 ends the process on "0 <= poissonsRatio <= 0.5 required" (measured with
+    the standalone binary): the scene refuses what the material type alone would take."""
+    d = default_dict()
+    d["materials"]["quartz"]["poisson_ratio"] = -0.2
+    [(path, msg)] = problems_of(d)
+    assert path == "materials.quartz.poisson_ratio"
+    assert msg.startswith("must be >= 0 (LIGGGHTS") and msg.endswith("got -0.2")
+    d["materials"]["quartz"]["poisson_ratio"] = 0.0
+    assert scene_from_dict(d).materials["quartz"].poisson_ratio == 0.0
 
 
 def test_tau_at_or_below_half():
@@ -290,11 +325,12 @@ def test_unknown_option_strings():
     d["lattice"]["precision"] = "float16"
     d["lattice"]["solid_operator"] = "bb"
     d["domain"]["kind"] = "sphere"
-    problems = dict(problems_of(d))
-    assert "unknown option 'float16'" in problems["lattice.precision"]
-    assert "'float32'" in problems["lattice.precision"]
-    assert "'nbb', 'sp', 'hbb'" in problems["lattice.solid_operator"]
-    assert "'box', 'fracture'" in problems["domain.kind"]
+    assert_mentions(d, [
+        ("lattice.precision", "unknown option 'float16'"),
+        ("lattice.precision", "'float32'"),
+        ("lattice.solid_operator", "'nbb', 'sp', 'hbb'"),
+        ("domain.kind", "'box', 'fracture'"),
+    ])
 
 
 def test_cycles_with_zero_frequency():
