@@ -22,5 +22,9 @@ def test_unknown_command_is_a_clear_error(capsys):
 
 
 def test_every_listed_command_names_a_module():
+    import importlib
+
     for words, (module, text) in COMMANDS.items():
-        assert module.count(".") == 1 and text, words
+        assert module.startswith("coupling.") and text, words
+        mod = importlib.import_module(module)
+        assert callable(mod.add_arguments) and callable(mod.main), words
