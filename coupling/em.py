@@ -23,7 +23,11 @@ The force of ``j`` on ``i`` uses ``j``'s radius, so Newton's third law holds exa
 non-overlapping pairs and for overlapping pairs of equal radii.
 
 Kernels are module-level numba functions over arrays and scalars; each has a NumPy
-reference (``*_reference``) used by the tests.  :class:`ElectromagneticForces` owns the
+reference (``*_reference``) used by the tests.  The pair kernels take their inputs in
+bundles (:func:`pair_fields_direct` lists them): ``particles = (positions, velocities,
+charges, radii)``, ``domain = (periodic, box_m)``, ``constants = (cutoff_m, coulomb_k,
+mu0_over_4pi)`` and, for the cell list, ``cells = (ncell, cell_head, cell_next,
+cell_ijk)``.  :class:`ElectromagneticForces` owns the
 configuration, the buffers and the input checks.  SI units throughout; particle vectors
 are ``(x, y, z)`` ordered, shape ``(n, 3)``.
 """
@@ -37,6 +41,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from lbm.arguments import boolean, choice, integer, real
+
 #: Coulomb constant 1/(4 pi eps0) [N m^2 / C^2], CODATA 2018 (the paper rounds to 9.0e9).
 COULOMB_CONSTANT_N_M2_C2 = 8.9875517923e9
 #: Vacuum permeability [T m / A] as quoted by the paper (4 pi 1e-7; CODATA 2018 differs
@@ -46,7 +52,7 @@ MU0_T_M_A = 4.0e-7 * math.pi
 #: Measured (``emlbdem validate em --crossover``: triply periodic, solid fraction 0.1,
 #: cutoff 10 radii, 2 cores, medians) with the vectorised direct kernel: direct / cells =
 #: 0.20 at 250, 0.13 at 1000, 0.34 at 2000, 0.61-0.69 at 4000, 0.95-1.04 at 8000, 1.56 at
-#: 12000, 2.3 at 16000.  (With the earlier scalar direct loop the crossover was ~1000.)
+#: 12000, 2.3 at 16000.
 CELL_LIST_THRESHOLD = 8000
 #: Below this particle count the O(N^2) pair sum runs on one thread (thread start-up,
 #: ~10-1000 us on a loaded 2-core machine, exceeds the whole sum).
@@ -94,16 +100,9 @@ class UniformField:
         if not all(math.isfinite(v) for v in values):
             raise ValueError(f"UniformField.amplitude must be finite, got {amp!r}")
         object.__setattr__(self, "amplitude", tuple(values))
-        for name in ("frequency_hz", "phase_rad"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-                raise TypeError(f"UniformField.{name} must be a real number, "
-                                f"got {type(v).__name__}")
-            if not math.isfinite(float(v)):
-                raise ValueError(f"UniformField.{name} must be finite, got {v!r}")
-            object.__setattr__(self, name, float(v))
-        if self.frequency_hz < 0.0:
-            raise ValueError(f"UniformField.frequency_hz must be >= 0, got {self.frequency_hz}")
+        object.__setattr__(self, "frequency_hz",
+                           real("UniformField.frequency_hz", self.frequency_hz, ge=0))
+        object.__setattr__(self, "phase_rad", real("UniformField.phase_rad", self.phase_rad))
 
     @classmethod
     def static(cls, amplitude: Sequence[float]) -> UniformField:
@@ -174,9 +173,16 @@ def _minimum_image(d, length, periodic):  # pragma: no cover
 
 
 @numba.njit(cache=True, inline="always")
-def _pair_fields(i, j, positions, velocities, charges, radii, periodic, box_m, cutoff2,
-                 coulomb_k, mu0_over_4pi, do_coulomb, do_biot):  # pragma: no cover
-    """Fields (Ex, Ey, Ez, Bx, By, Bz) of source j at target i (zeros when not counted)."""
+def _pair_fields(i, j, positions, velocities, charges, radii, periodic, box_m, scales,
+                 do_coulomb, do_biot):  # pragma: no cover
+    """Fields (Ex, Ey, Ez, Bx, By, Bz) of source j at target i (zeros when not counted).
+
+    ``scales = (cutoff2, coulomb_k, mu0_over_4pi)``: the squared cutoff [m^2] and the
+    constants of :func:`pair_fields_direct`.  The arrays come one by one, not as the
+    kernels' bundles: unpacking a bundle here, once per pair, costs reference counting
+    (measured 1.5-1.7x the cell-list sum).
+    """
+    cutoff2, coulomb_k, mu0_over_4pi = scales
     dx = _minimum_image(positions[i, 0] - positions[j, 0], box_m[0], periodic[0])
     dy = _minimum_image(positions[i, 1] - positions[j, 1], box_m[1], periodic[1])
     dz = _minimum_image(positions[i, 2] - positions[j, 2], box_m[2], periodic[2])
@@ -224,8 +230,8 @@ def _wrap_image(d, length, inv_length, periodic):  # pragma: no cover
 
 
 @numba.njit(inline="always", **_DIRECT_OPTS)
-def _direct_row(i, src, periodic, box_m, inv_box, cutoff2, coulomb_k, mu0_over_4pi,
-                do_coulomb, do_biot):  # pragma: no cover
+def _direct_row(i, src, domain, inv_box, cutoff2, coulomb_k, mu0_over_4pi, do_coulomb,
+                do_biot):  # pragma: no cover
     """Fields (Ex, Ey, Ez, Bx, By, Bz) at particle i summed over all particles.
 
     ``src`` is the (8, n) structure-of-arrays copy of the sources (x, y, z, ux, uy, uz, q,
@@ -233,6 +239,7 @@ def _direct_row(i, src, periodic, box_m, inv_box, cutoff2, coulomb_k, mu0_over_4
     centre) has ``d = 0`` and adds nothing, an uncharged source has ``q = 0``, and a source
     beyond the cutoff gets weight 0, so the loop vectorises.
     """
+    periodic, box_m = domain
     n = src.shape[1]
     xi = src[0, i]
     yi = src[1, i]
@@ -299,8 +306,7 @@ def _store_row(i, f, do_coulomb, do_biot, e_out, b_out):  # pragma: no cover
 
 
 @numba.njit(parallel=True, **_DIRECT_OPTS)
-def pair_fields_direct(positions, velocities, charges, radii, periodic, box_m, cutoff_m,
-                       coulomb_k, mu0_over_4pi, do_coulomb, do_biot, e_out,
+def pair_fields_direct(particles, domain, constants, do_coulomb, do_biot, e_out,
                        b_out):  # pragma: no cover
     """Induced Coulomb (Eq. 23) and Biot-Savart (Eq. 24) fields, O(N^2) pair loop.
 
@@ -308,39 +314,47 @@ def pair_fields_direct(positions, velocities, charges, radii, periodic, box_m, c
     ``cutoff_m`` (minimum image along periodic axes), with the Gauss interior of the source.
     Threads over the target particles; :func:`pair_fields_direct_serial` is the same sum
     without threads (used for few particles, where starting threads costs more).  The
-    inner loop over the sources is branch-free and vectorised (measured 301 spheres: 5x
-    faster than the branching scalar loop it replaced).
+    inner loop over the sources is branch-free and vectorised (measured with 301 spheres:
+    5x faster than a branching scalar loop).
 
     Parameters
     ----------
-    positions, velocities : (n, 3) [m], [m/s].
-    charges, radii : (n,) [C], [m] (radii > 0).
-    periodic : (3,) bool, periodic axes.
-    box_m : (3,) box lengths [m] (used on periodic axes only).
-    cutoff_m : pair cutoff [m] (``inf`` for none; <= half the periodic lengths).
-    coulomb_k : k [N m^2/C^2]; mu0_over_4pi : mu0/(4 pi) [T m/A].
-    do_coulomb, do_biot : bool, which field to compute.
-    e_out, b_out : (n, 3) [V/m], [T], accumulated into (untouched when not computed).
+    particles : tuple ``(positions, velocities, charges, radii)``
+        ``positions`` (n, 3) [m], ``velocities`` (n, 3) [m/s], ``charges`` (n,) [C],
+        ``radii`` (n,) [m] (> 0).
+    domain : tuple ``(periodic, box_m)``
+        ``periodic`` (3,) bool, the periodic axes; ``box_m`` (3,) box lengths [m] (used on
+        periodic axes only).
+    constants : tuple ``(cutoff_m, coulomb_k, mu0_over_4pi)``
+        Pair cutoff [m] (``inf`` for none; <= half the periodic lengths), k [N m^2/C^2]
+        and mu0/(4 pi) [T m/A].
+    do_coulomb, do_biot : bool
+        Which field to compute.
+    e_out, b_out : (n, 3) [V/m], [T]
+        Accumulated into (untouched when not computed).
     """
+    positions, velocities, charges, radii = particles
+    cutoff_m, coulomb_k, mu0_over_4pi = constants
     cutoff2 = cutoff_m * cutoff_m
-    inv_box = 1.0 / box_m
+    inv_box = 1.0 / domain[1]
     src = _sources(positions, velocities, charges, radii)
     for i in numba.prange(positions.shape[0]):
-        f = _direct_row(i, src, periodic, box_m, inv_box, cutoff2, coulomb_k, mu0_over_4pi,
+        f = _direct_row(i, src, domain, inv_box, cutoff2, coulomb_k, mu0_over_4pi,
                         do_coulomb, do_biot)
         _store_row(i, f, do_coulomb, do_biot, e_out, b_out)
 
 
 @numba.njit(**_DIRECT_OPTS)
-def pair_fields_direct_serial(positions, velocities, charges, radii, periodic, box_m, cutoff_m,
-                              coulomb_k, mu0_over_4pi, do_coulomb, do_biot, e_out,
+def pair_fields_direct_serial(particles, domain, constants, do_coulomb, do_biot, e_out,
                               b_out):  # pragma: no cover
     """:func:`pair_fields_direct` on one thread (same arguments)."""
+    positions, velocities, charges, radii = particles
+    cutoff_m, coulomb_k, mu0_over_4pi = constants
     cutoff2 = cutoff_m * cutoff_m
-    inv_box = 1.0 / box_m
+    inv_box = 1.0 / domain[1]
     src = _sources(positions, velocities, charges, radii)
     for i in range(positions.shape[0]):
-        f = _direct_row(i, src, periodic, box_m, inv_box, cutoff2, coulomb_k, mu0_over_4pi,
+        f = _direct_row(i, src, domain, inv_box, cutoff2, coulomb_k, mu0_over_4pi,
                         do_coulomb, do_biot)
         _store_row(i, f, do_coulomb, do_biot, e_out, b_out)
 
@@ -388,10 +402,14 @@ def _neighbour_range(c, n, periodic):  # pragma: no cover
 
 
 @numba.njit(cache=True, inline="always")
-def _cells_row(i, positions, velocities, charges, radii, periodic, box_m, cutoff2, coulomb_k,
-               mu0_over_4pi, do_coulomb, do_biot, ncell, cell_head, cell_next,
-               cell_ijk):  # pragma: no cover
-    """Fields at particle i summed over the particles of the neighbouring cells."""
+def _cells_row(i, particles, domain, scales, do_coulomb, do_biot, cells):  # pragma: no cover
+    """Fields at particle i summed over the particles of the neighbouring cells.
+
+    ``scales`` as in :func:`_pair_fields`; the other bundles as in :func:`pair_fields_cells`.
+    """
+    positions, velocities, charges, radii = particles
+    periodic, box_m = domain
+    ncell, cell_head, cell_next, cell_ijk = cells
     nx = ncell[0]
     ny = ncell[1]
     nz = ncell[2]
@@ -410,8 +428,7 @@ def _cells_row(i, positions, velocities, charges, radii, periodic, box_m, cutoff
                 while j >= 0:
                     if j != i and charges[j] != 0.0:
                         f = _pair_fields(i, j, positions, velocities, charges, radii,
-                                         periodic, box_m, cutoff2, coulomb_k,
-                                         mu0_over_4pi, do_coulomb, do_biot)
+                                         periodic, box_m, scales, do_coulomb, do_biot)
                         ax += f[0]
                         ay += f[1]
                         az += f[2]
@@ -423,21 +440,19 @@ def _cells_row(i, positions, velocities, charges, radii, periodic, box_m, cutoff
 
 
 @numba.njit(cache=True, parallel=True)
-def pair_fields_cells(positions, velocities, charges, radii, periodic, box_m, cutoff_m,
-                      coulomb_k, mu0_over_4pi, do_coulomb, do_biot, ncell, cell_head,
-                      cell_next, cell_ijk, e_out, b_out):  # pragma: no cover
+def pair_fields_cells(particles, domain, constants, do_coulomb, do_biot, cells, e_out,
+                      b_out):  # pragma: no cover
     """Same sums as :func:`pair_fields_direct` over a cell list (cells >= cutoff wide).
 
-    ``ncell``, ``cell_head``, ``cell_next``, ``cell_ijk`` come from :func:`build_cell_list`
-    with cell widths >= ``cutoff_m`` (finite); the 27 (or fewer, deduplicated) neighbouring
+    ``cells = (ncell, cell_head, cell_next, cell_ijk)`` comes from :func:`build_cell_list`
+    with cell widths >= the cutoff (finite); the 27 (or fewer, deduplicated) neighbouring
     cells of each particle's cell are searched.  Other parameters as in
     :func:`pair_fields_direct`.
     """
-    cutoff2 = cutoff_m * cutoff_m
-    for i in numba.prange(positions.shape[0]):
-        f = _cells_row(i, positions, velocities, charges, radii, periodic, box_m, cutoff2,
-                       coulomb_k, mu0_over_4pi, do_coulomb, do_biot, ncell, cell_head,
-                       cell_next, cell_ijk)
+    cutoff_m, coulomb_k, mu0_over_4pi = constants
+    scales = (cutoff_m * cutoff_m, coulomb_k, mu0_over_4pi)
+    for i in numba.prange(particles[0].shape[0]):
+        f = _cells_row(i, particles, domain, scales, do_coulomb, do_biot, cells)
         _store_row(i, f, do_coulomb, do_biot, e_out, b_out)
 
 
@@ -478,18 +493,6 @@ def pair_fields_reference(positions: np.ndarray, velocities: np.ndarray, charges
 # --------------------------------------------------------------------------------------
 # Orchestration
 # --------------------------------------------------------------------------------------
-def _check_real(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-    return float(value)
-
-
-def _check_bool(name: str, value: object) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"{name} must be a bool, got {type(value).__name__}")
-    return bool(value)
-
-
 class ElectromagneticForces:
     """Electromagnetic forces on charged spheres: applied fields, Coulomb, Biot-Savart.
 
@@ -528,16 +531,13 @@ class ElectromagneticForces:
             if field is not None and not isinstance(field, UniformField):
                 raise TypeError(f"{name} must be a UniformField or None, "
                                 f"got {type(field).__name__}")
-        self.coulomb = _check_bool("coulomb", coulomb)
-        self.biot_savart = _check_bool("biot_savart", biot_savart)
-        k = _check_real("coulomb_constant_n_m2_c2", coulomb_constant_n_m2_c2)
-        mu0 = _check_real("mu0_t_m_a", mu0_t_m_a)
-        for name, v in (("coulomb_constant_n_m2_c2", k), ("mu0_t_m_a", mu0)):
-            if not (math.isfinite(v) and v > 0.0):
-                raise ValueError(f"{name} must be finite and > 0, got {v}")
+        self.coulomb = boolean("coulomb", coulomb)
+        self.biot_savart = boolean("biot_savart", biot_savart)
+        k = real("coulomb_constant_n_m2_c2", coulomb_constant_n_m2_c2, gt=0)
+        mu0 = real("mu0_t_m_a", mu0_t_m_a, gt=0)
         if isinstance(periodic, (str, bytes)) or len(periodic) != 3:
             raise ValueError(f"periodic must be three bools (x, y, z), got {periodic!r}")
-        per = tuple(_check_bool(f"periodic[{a}]", p) for a, p in enumerate(periodic))
+        per = tuple(boolean(f"periodic[{a}]", p) for a, p in enumerate(periodic))
         if box_length_m is None:
             if any(per):
                 raise ValueError("box_length_m is required when an axis is periodic, "
@@ -546,29 +546,22 @@ class ElectromagneticForces:
         else:
             if isinstance(box_length_m, (str, bytes)) or len(box_length_m) != 3:
                 raise ValueError(f"box_length_m must be three lengths [m], got {box_length_m!r}")
-            box = tuple(_check_real(f"box_length_m[{a}]", b) for a, b in enumerate(box_length_m))
+            box = tuple(real(f"box_length_m[{a}]", b, allow_inf=True)
+                        for a, b in enumerate(box_length_m))
             for a in range(3):
                 if per[a] and not (math.isfinite(box[a]) and box[a] > 0.0):
                     raise ValueError(f"box_length_m[{a}] must be finite and > 0 on a periodic "
                                      f"axis, got {box[a]}")
-        cutoff = _check_real("cutoff_m", cutoff_m)
-        if not (cutoff > 0.0):
-            raise ValueError(f"cutoff_m must be > 0 (inf for none), got {cutoff}")
+        cutoff = real("cutoff_m", cutoff_m, gt=0, allow_inf=True)
         if any(per):
             half = min(box[a] for a in range(3) if per[a]) / 2.0
             if not cutoff <= half:
                 raise ValueError(f"cutoff_m must be at most half the shortest periodic box "
                                  f"length ({half} m) for the minimum image, got {cutoff}")
-        if pair_method not in PAIR_METHODS:
-            raise ValueError(f"pair_method must be one of {PAIR_METHODS}, got {pair_method!r}")
+        choice("pair_method", pair_method, PAIR_METHODS)
         if pair_method == "cells" and not math.isfinite(cutoff):
             raise ValueError("pair_method='cells' needs a finite cutoff_m, got inf")
-        if isinstance(cell_list_threshold, bool) or not isinstance(
-                cell_list_threshold, (int, np.integer)):
-            raise TypeError(f"cell_list_threshold must be an int, "
-                            f"got {type(cell_list_threshold).__name__}")
-        if cell_list_threshold < 1:
-            raise ValueError(f"cell_list_threshold must be >= 1, got {cell_list_threshold}")
+        threshold = integer("cell_list_threshold", cell_list_threshold, ge=1)
 
         self.electric_field = electric_field
         self.magnetic_field = magnetic_field
@@ -578,7 +571,7 @@ class ElectromagneticForces:
         self.box_length_m = box
         self.cutoff_m = cutoff
         self.pair_method = pair_method
-        self.cell_list_threshold = int(cell_list_threshold)
+        self.cell_list_threshold = threshold
         self._periodic = np.array(per, dtype=np.bool_)
         self._box = np.array([b if math.isfinite(b) else 1.0 for b in box])
         self._n = -1
@@ -644,10 +637,7 @@ class ElectromagneticForces:
                 raise ValueError(f"{name} must be finite, got non-finite values")
         if n and not (rad > 0.0).all():
             raise ValueError(f"radii_m must be > 0, got minimum {rad.min()}")
-        t = _check_real("t_s", t_s)
-        if not math.isfinite(t):
-            raise ValueError(f"t_s must be finite, got {t}")
-        return pos, vel, q, rad, t
+        return pos, vel, q, rad, real("t_s", t_s)
 
     def _buffers(self, n: int) -> None:
         if n != self._n:
@@ -656,13 +646,14 @@ class ElectromagneticForces:
             self._n = n
 
     def _pair_fields(self, pos, vel, q, rad, do_coulomb, do_biot, e, b):
-        k = self.coulomb_constant_n_m2_c2
-        km = self.mu0_t_m_a / (4.0 * math.pi)
+        particles = (pos, vel, q, rad)
+        domain = (self._periodic, self._box)
+        constants = (self.cutoff_m, self.coulomb_constant_n_m2_c2,
+                     self.mu0_t_m_a / (4.0 * math.pi))
         n = pos.shape[0]
         if not self.uses_cell_list(n):
             kernel = pair_fields_direct if n >= SERIAL_BELOW else pair_fields_direct_serial
-            kernel(pos, vel, q, rad, self._periodic, self._box, self.cutoff_m, k, km,
-                   do_coulomb, do_biot, e, b)
+            kernel(particles, domain, constants, do_coulomb, do_biot, e, b)
             return
         lo, width, ncell = self._lo, self._width, self._ncell
         lo[:] = 0.0
@@ -685,8 +676,8 @@ class ElectromagneticForces:
                            np.empty((n, 3), dtype=np.int64))
         head, nxt, ijk = self._cells
         build_cell_list(pos, lo, width, ncell, self._periodic, head, nxt, ijk)
-        pair_fields_cells(pos, vel, q, rad, self._periodic, self._box, self.cutoff_m, k, km,
-                          do_coulomb, do_biot, ncell, head, nxt, ijk, e, b)
+        pair_fields_cells(particles, domain, constants, do_coulomb, do_biot,
+                          (ncell, head, nxt, ijk), e, b)
 
     def compute(self, positions_m: np.ndarray, velocities_m_s: np.ndarray,
                 charges_c: np.ndarray, radii_m: np.ndarray, t_s: float,

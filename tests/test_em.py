@@ -121,14 +121,15 @@ def test_pair_kernels_match_reference(seed, n, periodic, cut_frac):
     e_ref, b_ref = pair_fields_reference(pos, vel, q, rad, periodic, box, cutoff, K, KM)
     e = np.zeros((n, 3))
     b = np.zeros((n, 3))
-    pair_fields_direct(pos, vel, q, rad, per, np.array(box), cutoff, K, KM, True, True, e, b)
+    pair_fields_direct((pos, vel, q, rad), (per, np.array(box)), (cutoff, K, KM), True, True,
+                       e, b)
     assert np.isfinite(e).all() and np.isfinite(b).all()
     assert_close(e, e_ref)
     assert_close(b, b_ref)
     e_s = np.zeros((n, 3))
     b_s = np.zeros((n, 3))
-    pair_fields_direct_serial(pos, vel, q, rad, per, np.array(box), cutoff, K, KM, True, True,
-                              e_s, b_s)
+    pair_fields_direct_serial((pos, vel, q, rad), (per, np.array(box)), (cutoff, K, KM), True,
+                              True, e_s, b_s)
     np.testing.assert_array_equal(e_s, e)  # same summation order: bitwise equal
     np.testing.assert_array_equal(b_s, b)
     e_c, b_c, _ = _cells_fields(pos, vel, q, rad, periodic, box, cutoff)
@@ -142,7 +143,7 @@ def test_direct_kernel_without_cutoff_or_periodicity_matches_reference():
                                          math.inf, K, KM)
     e = np.zeros((50, 3))
     b = np.zeros((50, 3))
-    pair_fields_direct(pos, vel, q, rad, np.zeros(3, bool), np.ones(3), math.inf, K, KM,
+    pair_fields_direct((pos, vel, q, rad), (np.zeros(3, bool), np.ones(3)), (math.inf, K, KM),
                        True, True, e, b)
     assert_close(e, e_ref)
     assert_close(b, b_ref)
