@@ -1,10 +1,10 @@
 """Check a LIGGGHTS deck in a child process before the in-process engine reads it.
 
 A LIGGGHTS ``ERROR`` ends the whole process (``exit(1)``/``MPI_Abort``; no Python
-exception, no ``atexit``; see ``shared/notes/liggghts-library.md``).  A deck that may
-be wrong is therefore first run by the standalone binary ``/usr/bin/liggghts`` in a
-child process, in a temporary directory and with a timeout; an ``ERROR`` line in its
-screen/log output becomes a :class:`LiggghtsDeckError` in the caller, which stays alive.
+exception, no ``atexit``; see :mod:`coupling.liggghts`).  A deck that may be wrong is
+therefore first run by the standalone binary ``/usr/bin/liggghts`` in a child process,
+in a temporary directory and with a timeout; an ``ERROR`` line in its screen/log output
+becomes a :class:`LiggghtsDeckError` in the caller, which stays alive.
 
 Variables reach the deck as ``-var name value`` (index variables, which a deck's own
 ``variable name index default`` line then leaves unchanged); :func:`format_variables`
@@ -24,6 +24,8 @@ import subprocess
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
+
+from lbm.arguments import integer, real
 
 #: The standalone LIGGGHTS binary of Debian's ``liggghts`` package.
 DEFAULT_BINARY = "/usr/bin/liggghts"
@@ -168,11 +170,8 @@ def check_deck(path: str | os.PathLike, variables: Mapping[str, VariableValue] |
     """
     deck = _deck_path(path)
     texts = format_variables(variables)
-    if isinstance(run_steps, bool) or not isinstance(run_steps, int) or run_steps < 0:
-        raise ValueError(f"run_steps must be an int >= 0, got {run_steps!r}")
-    if isinstance(timeout_s, bool) or not isinstance(timeout_s, int | float) or not (
-            math.isfinite(timeout_s) and timeout_s > 0):
-        raise ValueError(f"timeout_s must be a finite number > 0, got {timeout_s!r}")
+    run_steps = integer("run_steps", run_steps, ge=0)
+    timeout_s = real("timeout_s", timeout_s, gt=0)
     exe = shutil.which(binary)
     if exe is None:
         raise FileNotFoundError(f"LIGGGHTS binary {binary!r} not found; install it with "

@@ -1,4 +1,4 @@
-"""The in-process LIGGGHTS engine (coupling/liggghts.py) and the deck check.
+"""The in-process LIGGGHTS engine (coupling/liggghts/) and the deck check.
 
 Physics checks of contacts live in tests/validation/test_dem_contacts.py; here: the
 exact external impulse, per-atom views and id order, wall readout mechanics, and bad
@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from coupling import dem_validation as dv
+from coupling.checks import dem as dv
 from coupling.deck_check import LiggghtsDeckError, check_deck, format_variables
 from coupling.liggghts import (
     BOX_WALLS,
@@ -124,7 +124,7 @@ def test_wall_trace_is_impulse_consistent():
 
 
 def _step_by_step_means(dem, chunks, names):
-    """The old sampling: ``run 1`` at a time, the instantaneous wall force after each."""
+    """The reference sampling: ``run 1`` at a time, the instantaneous wall force after each."""
     out = []
     for n in chunks:
         trace = np.empty((n, len(names), 3))
@@ -154,20 +154,20 @@ def test_chunk_means_equal_step_by_step_means_plane_walls(offset):
     # chunks whose length changes (fix ave/time re-created) and, with offset 200, that
     # start off a multiple of their length (period gcd(t0, n) < n, several readouts).
     chunks = [1000, 1000, 500, 500, 1000, 300, 1000]
-    with Liggghts() as new, Liggghts() as old:
-        _impact(new)
-        _impact(old)
-        for dem in (new, old):
+    with Liggghts() as chunked, Liggghts() as stepwise:
+        _impact(chunked)
+        _impact(stepwise)
+        for dem in (chunked, stepwise):
             if offset:
                 dem.run(offset, walls="off")
         means = []
         for n in chunks:
-            new.run(n, walls="mean")
-            means.append(np.array([new.wall_force_mean(w) for w in BOX_WALLS]))
-        ref = _step_by_step_means(old, chunks, BOX_WALLS)
+            chunked.run(n, walls="mean")
+            means.append(np.array([chunked.wall_force_mean(w) for w in BOX_WALLS]))
+        ref = _step_by_step_means(stepwise, chunks, BOX_WALLS)
         # the sampling fixes do not perturb the dynamics: same bits
-        np.testing.assert_array_equal(new.positions_by_id(), old.positions_by_id())
-        np.testing.assert_array_equal(new.velocities_by_id(), old.velocities_by_id())
+        np.testing.assert_array_equal(chunked.positions_by_id(), stepwise.positions_by_id())
+        np.testing.assert_array_equal(chunked.velocities_by_id(), stepwise.velocities_by_id())
     floor = np.array([m[4] for m in means])
     assert floor[:, 2].min() < 0.0 and np.any(floor[:, 0] != 0.0)  # loaded in z and x
     for got, want in zip(means, ref, strict=True):
@@ -195,15 +195,15 @@ def test_chunk_means_equal_step_by_step_means_mesh_walls(tmp_path):
         dem.declare_walls(mesh=["lower", "upper"], chunk_steps=250)
         dem.set_external(push, np.zeros((2, 3)))
 
-    with Liggghts() as new, Liggghts() as old:
-        build(new)
-        build(old)
+    with Liggghts() as chunked, Liggghts() as stepwise:
+        build(chunked)
+        build(stepwise)
         means = []
         for n in chunks:
-            new.run(n, walls="mean")
-            means.append(np.array([new.wall_force_mean(w) for w in ("lower", "upper")]))
-        ref = _step_by_step_means(old, chunks, ("lower", "upper"))
-        np.testing.assert_array_equal(new.velocities_by_id(), old.velocities_by_id())
+            chunked.run(n, walls="mean")
+            means.append(np.array([chunked.wall_force_mean(w) for w in ("lower", "upper")]))
+        ref = _step_by_step_means(stepwise, chunks, ("lower", "upper"))
+        np.testing.assert_array_equal(chunked.velocities_by_id(), stepwise.velocities_by_id())
     lower_z = [m[0, 2] for m in means]
     assert lower_z[0] == 0.0 and min(lower_z) < 0.0  # free fall, then the impact
     assert means[-1][1, 2] > 0.0  # the upper plate carries the pushed sphere

@@ -1,6 +1,6 @@
 """DEM contact physics of the LIGGGHTS engine against references.
 
-Every test calls the functions of coupling/dem_validation.py that build the cases of
+Every test calls the functions of coupling/checks/dem.py that build the cases of
 `emlbdem validate dem`, and asserts on the numbers; the tolerances are defined (and
 explained) there and restated here.
 """
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from coupling import dem_validation as dv
+from coupling.checks import dem as dv
 from coupling.liggghts import Liggghts
 
 
@@ -26,8 +26,8 @@ def contact():
 
 @pytest.mark.parametrize("kind", ["wall", "pair"])
 def test_contact_time_matches_johnson(contact, kind):
-    # e = 1 (no damping): Johnson's t_c to 1 % (brief); the difference is the published
-    # constant's rounding, 2.868 vs 2.86827 (9.3e-5).
+    # e = 1 (no damping): Johnson's t_c to 1 % (the required accuracy); the difference is
+    # the published constant's rounding, 2.868 vs 2.86827 (9.3e-5).
     case = _by_name(contact, f"{kind} contact time, e = 1, vs Johnson")
     assert dv.TOL_CONTACT_TIME == 0.01
     assert case["pass"] and case["rel_error"] < 0.01, case
@@ -39,7 +39,8 @@ def test_contact_time_matches_johnson(contact, kind):
 
 @pytest.mark.parametrize("kind", ["wall", "pair"])
 def test_restitution_matches_set_value(contact, kind):
-    # LIGGGHTS' damping is calibrated to give e for a head-on Hertz impact; 1 % (brief).
+    # LIGGGHTS' damping is calibrated to give e for a head-on Hertz impact; 1 % (the
+    # required accuracy).
     case = _by_name(contact, f"{kind} restitution, e = 0.8")
     assert case["reference"] == 0.8
     assert case["pass"] and case["rel_error"] < 0.01, case
@@ -68,7 +69,7 @@ def test_identity_run_has_contacts():
 
 def test_lammps_agrees_on_head_on_impacts():
     # PyPI LAMMPS (hertz/material, coeff_restitution) in a child process against
-    # LIGGGHTS hertz: same model, integrator and step -> 1e-6 relative (brief); the
+    # LIGGGHTS hertz: same model, integrator and step -> 1e-6 relative (the required accuracy); the
     # measured agreement is ~1e-16.
     cases = dv.lammps_cases()
     assert len(cases) == 6
@@ -79,7 +80,7 @@ def test_lammps_agrees_on_head_on_impacts():
 
 def test_resting_sphere_loads_floor_with_weight():
     # Settled sphere: chunk-mean wall force = m g up to m dv/T after ~exp(-60) decay
-    # and rounding (measured ~1e-14); 1e-6 (brief).  Other walls exactly zero.
+    # and rounding (measured ~1e-14); 1e-6 (the required accuracy).  Other walls exactly zero.
     cases = dv.resting_load_cases()
     for case in cases:
         assert case["pass"], case

@@ -1,73 +1,26 @@
-"""In-process LIGGGHTS 3.8 DEM engine, driven through its C library with ``ctypes``.
+"""The :class:`Liggghts` engine: one in-process LIGGGHTS instance (SI units).
 
-This is the only module of the project that imports :mod:`ctypes`.  The facts it is
-built on (measured, see ``shared/notes/liggghts-library.md``):
-
-* ``libliggghts.so.3`` exports only the old LAMMPS C API (``lammps_open_no_mpi``,
-  ``lammps_command``, ``lammps_file``, ``lammps_extract_*``, ``lammps_free``, ...).
-* A LIGGGHTS ``ERROR`` calls ``exit()``: the Python process ends with no exception.
-  Every parameter this wrapper sends is validated in Python first; decks that may be
-  wrong are checked in a child process by :func:`coupling.deck_check.check_deck`.
-* Output is silenced with ``-screen /dev/null -log <file> -echo none`` (``-screen
-  none`` segfaults with STL meshes); :attr:`Liggghts.log_path` keeps the log.
-
-Per-atom arrays and the nmax/nlocal pitfall
--------------------------------------------
-LIGGGHTS allocates per-atom arrays with ``nmax >= nlocal`` rows; only the first
-``nlocal`` are atoms.  The ``double**`` arrays (``x``, ``v``, ``f``, ``omega``,
-``torque``) are contiguous row blocks, so a zero-copy ``(nlocal, 3)`` NumPy view of the
-first row's buffer is exact (the wrapper checks that the last row lies where
-contiguity says).  Inserting atoms past ``nmax`` reallocates *every* array: views taken
-before are then dangling.  The wrapper re-validates its pointers and ``nlocal`` after
-every run and command (a few microseconds) and hands out fresh views; **do not keep a
-view across** :meth:`Liggghts.run`, :meth:`Liggghts.command` or
-:meth:`Liggghts.add_sphere`.  Local order is not id order in general: use
-:meth:`Liggghts.positions_by_id` etc., which return rows sorted by atom id.
-
-Exact external force and torque (``fix couple/lb/onetoone``)
------------------------------------------------------------
-The fix owns the per-atom arrays ``dragforce`` and ``hdtorque`` and adds them to ``f``
-and ``torque`` in ``post_force``.  It has no ``setup()``, so a run that starts with a
-setup (``pre yes``) would miss the external force in the first half-kick.  The wrapper
-therefore (i) does ``run 0`` (a setup) whenever a command may have changed the system,
-then adds the held external force to ``f``/``torque`` itself, (ii) advances with
-``run N pre no post no`` only, and (iii) when the external force changes from F_old to
-F_new between chunks, writes F_new into ``dragforce`` and adds F_new - F_old to ``f``
-(the first half-kick of a ``pre no`` chunk uses the previous step's ``f``).  The
-impulse of a force held over a chunk of N steps is then exactly F N dt.
-
-Wall forces without per-step Python calls
------------------------------------------
-:meth:`Liggghts.run` with ``walls="mean"`` lets LIGGGHTS average the wall forces: one
-``compute reduce sum`` over the plane walls' per-atom ``force_<id>`` plus the meshes'
-``fix mesh/surface/stress`` global vectors, averaged by ``fix ave/time 1 p p`` and read
-with ``lammps_extract_fix`` once per ``p`` steps.  ave/time averages windows that end
-on multiples of ``p``, so ``p`` must divide the chunk's start step and length: ``p =
-gcd(start, n)``, which is ``n`` for equal chunks from step 0.  ``walls="trace"`` adds a
-``fix print`` of every step's values with ``%.20g`` (exact) into a file read back after
-the chunk.  The mean equals the mean of the per-step forces to rounding, and the
-sampling fixes leave the trajectory bitwise unchanged.
+How it keeps the external impulse exact, the per-atom views valid and the wall forces
+sampled inside LIGGGHTS is explained in :mod:`coupling.liggghts`; the C calls go through
+:mod:`coupling.liggghts.library`.
 """
 
 from __future__ import annotations
 
-import ctypes
 import math
 import os
 import re
 import tempfile
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Literal, Self
 
 import numpy as np
 
 from coupling.deck_check import VariableValue, format_variables
+from coupling.liggghts.library import AtomArrays, Handle, Library
+from lbm.arguments import choice, integer, real, vector3
 
-#: Debian's ``libliggghts3`` library.
-DEFAULT_LIBRARY = "/usr/lib/x86_64-linux-gnu/libliggghts.so.3"
-#: Environment variable naming another library path.
-LIBRARY_ENV = "EMLBDEM_LIGGGHTS_LIB"
 #: Fix ID of ``couple/lb/onetoone`` in the bundled decks.
 COUPLING_FIX_ID = "lbcoupling"
 #: Plane-wall fix IDs of ``liggghts_inputs/box.in``.
@@ -76,9 +29,6 @@ BOX_WALLS = ("xlo", "xhi", "ylo", "yhi", "zlo", "zhi")
 _ID_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 #: Commands :meth:`Liggghts.command` refuses (the wrapper owns runs and the instance).
 _FORBIDDEN = frozenset({"run", "rerun", "minimize", "quit", "clear"})
-_VEC_ARRAYS = ("x", "v", "f", "omega", "torque")
-_SCALAR_ARRAYS = ("radius", "rmass", "density")
-_INT_ARRAYS = ("id", "type")
 _WALL_MODES = ("off", "mean", "trace")
 #: IDs the wrapper creates for wall sampling (the ``emlbdem_`` prefix is reserved).
 _WALL_SUM_ID = "emlbdem_wallsum"
@@ -95,85 +45,32 @@ _PATH_RE = re.compile(r"^[A-Za-z0-9_./+-]+$")
 WallMode = Literal["off", "mean", "trace"]
 
 
-class LiggghtsNotFoundError(RuntimeError):
-    """The LIGGGHTS shared library could not be found or loaded."""
-
-
-def find_library(path: str | os.PathLike | None = None) -> Path:
-    """Locate ``libliggghts.so.3``: ``path``, else ``$EMLBDEM_LIGGGHTS_LIB``, else Debian's.
-
-    Raises
-    ------
-    LiggghtsNotFoundError
-        With the install command and the environment variable in the message.
-    """
-    if path is None:
-        path = os.environ.get(LIBRARY_ENV) or DEFAULT_LIBRARY
-    lib = Path(path)
-    if not lib.is_file():
-        raise LiggghtsNotFoundError(
-            f"LIGGGHTS library not found at {lib}. Install it with "
-            f"`apt-get install liggghts libliggghts-dev` (Debian/Ubuntu), or set "
-            f"{LIBRARY_ENV} to the path of libliggghts.so.3.")
-    return lib
-
-
-_LIBRARIES: dict[str, ctypes.CDLL] = {}
-
-
-def _load(path: Path) -> ctypes.CDLL:
-    """Load the library once per path and declare every argtype/restype once."""
-    key = str(path.resolve())
-    if key in _LIBRARIES:
-        return _LIBRARIES[key]
-    try:
-        lib = ctypes.CDLL(key, mode=ctypes.RTLD_GLOBAL)
-    except OSError as exc:
-        raise LiggghtsNotFoundError(
-            f"could not load the LIGGGHTS library {key}: {exc}. Install it with "
-            f"`apt-get install liggghts libliggghts-dev`, or set {LIBRARY_ENV}.") from exc
-    vp, cp, ci = ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int
-    lib.lammps_open_no_mpi.argtypes = [ci, ctypes.POINTER(cp), ctypes.POINTER(vp)]
-    lib.lammps_open_no_mpi.restype = None
-    lib.lammps_close.argtypes = [vp]
-    lib.lammps_close.restype = None
-    lib.lammps_file.argtypes = [vp, cp]
-    lib.lammps_file.restype = None
-    lib.lammps_command.argtypes = [vp, cp]
-    lib.lammps_command.restype = vp  # char* owned by LIGGGHTS; not read
-    lib.lammps_free.argtypes = [vp]
-    lib.lammps_free.restype = None
-    lib.lammps_extract_global.argtypes = [vp, cp]
-    lib.lammps_extract_global.restype = vp
-    lib.lammps_extract_atom.argtypes = [vp, cp]
-    lib.lammps_extract_atom.restype = vp
-    lib.lammps_extract_fix.argtypes = [vp, cp, ci, ci, ci, ci]
-    lib.lammps_extract_fix.restype = vp
-    lib.lammps_get_natoms.argtypes = [vp]
-    lib.lammps_get_natoms.restype = ci
-    _LIBRARIES[key] = lib
-    return lib
-
-
-def _finite_vector(name: str, value: Sequence[float] | np.ndarray) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be 3 finite numbers (x, y, z), got {value!r}")
-    return arr
-
-
-def _finite_scalar(name: str, value: float, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise TypeError(f"{name} must be a number, got {type(value).__name__}")
-    x = float(value)
-    if not math.isfinite(x) or (positive and x <= 0.0):
-        raise ValueError(f"{name} must be finite{' and > 0' if positive else ''}, got {value!r}")
-    return x
-
-
 def _num(x: float) -> str:
     """A float as LIGGGHTS text, round-trip exact."""
     return format(float(x), ".17g")
+
+
+def _step_count(name: str, value: object) -> int:
+    """``value`` as a step count for one ``run``, 1 .. 2**31 - 1."""
+    n = integer(name, value)
+    if not 0 < n <= _MAX_RUN:
+        raise ValueError(f"{name} must be in 1..{_MAX_RUN}, got {value}")
+    return n
+
+
+def _atom_view(array: str, doc: str) -> property:
+    """A property returning the fresh zero-copy view of the per-atom ``array``."""
+    def view(self: Liggghts) -> np.ndarray:
+        return self._get(array)
+    return property(view, doc=doc)
+
+
+def _atoms_by_id(array: str, doc: str) -> Callable[[Liggghts], np.ndarray]:
+    """A method returning a copy of the per-atom ``array``, rows in increasing id order."""
+    def by_id(self: Liggghts) -> np.ndarray:
+        return self._get(array)[self._atoms.order]
+    by_id.__doc__ = doc
+    return by_id
 
 
 class Liggghts:
@@ -204,7 +101,7 @@ class Liggghts:
                  coupling_fix: str = COUPLING_FIX_ID) -> None:
         if not isinstance(coupling_fix, str) or not _ID_RE.match(coupling_fix):
             raise ValueError(f"coupling_fix must be a LIGGGHTS ID, got {coupling_fix!r}")
-        self._lib = _load(find_library(library))
+        self._lib = Library(library)
         self._owns_log = log_path is None
         if log_path is None:
             fd, name = tempfile.mkstemp(prefix="emlbdem-liggghts-", suffix=".log")
@@ -212,23 +109,15 @@ class Liggghts:
             log_path = name
         self.log_path = Path(log_path).resolve()
         self.coupling_fix = coupling_fix
-        args = [b"emlbdem", b"-screen", b"/dev/null", b"-log", os.fsencode(self.log_path),
-                b"-echo", b"none"]
-        argv = (ctypes.c_char_p * len(args))(*args)
-        handle = ctypes.c_void_p()
-        self._open_quietly(len(args), argv, handle)
-        if not handle.value:
+        handle = self._open_quietly([b"emlbdem", b"-screen", b"/dev/null", b"-log",
+                                     os.fsencode(self.log_path), b"-echo", b"none"])
+        if handle is None:
             raise RuntimeError(f"lammps_open_no_mpi returned no instance (log: {self.log_path})")
-        self._h: ctypes.c_void_p | None = handle
+        self._h: Handle | None = handle
         self._variables: set[str] = set()
         self._needs_setup = True
-        self._stale = True
-        self._nlocal = 0
-        self._views: dict[str, np.ndarray] = {}
-        self._keys: tuple[int, ...] = ()
-        self._order = np.empty(0, dtype=np.intp)
-        self._sorted_ids = np.empty(0, dtype=np.int64)
-        # held external force/torque per atom id (what dragforce/hdtorque hold)
+        self._atoms = AtomArrays(self._lib)
+        self._gravity_on = False
         self._planes: list[str] = []
         self._meshes: list[str] = []
         self._wall_mean: dict[str, np.ndarray] = {}
@@ -239,7 +128,7 @@ class Liggghts:
         self._trace_path: Path | None = None  # file of the live fix print; None: none
         self._trace_offset = 0
 
-    def _open_quietly(self, argc: int, argv: ctypes.Array, handle: ctypes.c_void_p) -> None:
+    def _open_quietly(self, args: list[bytes]) -> Handle | None:
         """Open, holding back the ~240 harmless "collision detected" lines on stderr.
 
         From the second instance in a process on, LIGGGHTS' contact-model factory
@@ -253,7 +142,7 @@ class Liggghts:
             with open(side, "wb") as tmp:
                 os.dup2(tmp.fileno(), 2)
                 try:
-                    self._lib.lammps_open_no_mpi(argc, argv, ctypes.byref(handle))
+                    handle = self._lib.open(args)
                 finally:
                     os.dup2(saved, 2)
         finally:
@@ -263,6 +152,7 @@ class Liggghts:
         rest = [ln for ln in text.splitlines() if "collision detected" not in ln]
         if rest:
             os.write(2, ("\n".join(rest) + "\n").encode())
+        return handle
 
     # ------------------------------------------------------------------ lifetime
     def __enter__(self) -> Self:
@@ -275,9 +165,9 @@ class Liggghts:
         """Close the instance (idempotent); delete the log if the wrapper created it."""
         if self._h is None:
             return
-        self._lib.lammps_close(self._h)
+        self._lib.close(self._h)
         self._h = None
-        self._views = {}
+        self._atoms.clear()
         if self._trace_path is not None:
             self._trace_path.unlink(missing_ok=True)
             self._trace_path = None
@@ -292,7 +182,7 @@ class Liggghts:
         """Whether :meth:`close` has run."""
         return self._h is None
 
-    def _handle(self) -> ctypes.c_void_p:
+    def _handle(self) -> Handle:
         if self._h is None:
             raise RuntimeError("this Liggghts instance is closed")
         return self._h
@@ -321,22 +211,10 @@ class Liggghts:
                              f"use Liggghts.run() (refused: {sorted(_FORBIDDEN)})")
         self._send(text)
 
-    def commands(self, cmds: Iterable[str]) -> None:
-        """Send several commands (each validated as in :meth:`command`)."""
-        if isinstance(cmds, str):
-            raise TypeError("commands() takes a list of command strings, not one string")
-        lines = list(cmds)
-        for c in lines:  # validate all before sending any
-            if not isinstance(c, str):
-                raise TypeError(f"each command must be a str, got {type(c).__name__}")
-        for c in lines:
-            self.command(c)
-
     def _send(self, text: str) -> None:
-        self._lib.lammps_command(self._handle(), text.encode())
+        self._lib.command(self._handle(), text)
         self._needs_setup = True
-        self._stale = True
-        self._keys = ()  # a command may create fixes or atoms: full re-check
+        self._atoms.invalidate()  # a command may create fixes or atoms: full re-check
 
     def file(self, path: str | os.PathLike,
              variables: Mapping[str, VariableValue] | None = None) -> None:
@@ -368,173 +246,75 @@ class Liggghts:
                 self._send(f"variable {name} delete")
             self._send(f"variable {name} index {text}")
             self._variables.add(name)
-        self._lib.lammps_file(self._handle(), os.fsencode(deck))
+        self._lib.file(self._handle(), deck)
         self._needs_setup = True
-        self._stale = True
-        self._keys = ()
+        self._atoms.invalidate()
 
     # ------------------------------------------------------------------ globals
-    def _global(self, name: str, ctype: type) -> float | int:
-        ptr = self._lib.lammps_extract_global(self._handle(), name.encode())
-        if not ptr:
-            raise RuntimeError(f"LIGGGHTS has no global {name!r}")
-        return ctypes.cast(ptr, ctypes.POINTER(ctype))[0]
+    def _global(self, name: str) -> float | int:
+        return self._lib.global_value(self._handle(), name)
 
     @property
     def natoms(self) -> int:
         """Number of atoms."""
-        return int(self._lib.lammps_get_natoms(self._handle()))
-
-    @property
-    def nlocal(self) -> int:
-        """Number of atoms owned by this (single) process."""
-        return int(self._global("nlocal", ctypes.c_int))
+        return self._lib.natoms(self._handle())
 
     @property
     def ntimestep(self) -> int:
         """Current step number."""
-        return int(self._global("ntimestep", ctypes.c_int64))
+        return int(self._global("ntimestep"))
 
     @property
     def time(self) -> float:
         """Simulated time, s (LIGGGHTS ``atime``, updated at the end of each run)."""
-        return float(self._global("atime", ctypes.c_double))
+        return float(self._global("atime"))
 
     @property
     def timestep(self) -> float:
         """DEM time step, s."""
-        return float(self._global("dt", ctypes.c_double))
+        return float(self._global("dt"))
 
     @timestep.setter
     def timestep(self, dt_s: float) -> None:
-        dt = _finite_scalar("timestep", dt_s, positive=True)
+        dt = real("timestep", dt_s, gt=0)
         self._send(f"timestep {_num(dt)}")
 
     @property
     def box(self) -> np.ndarray:
         """Simulation box ``[[xlo, xhi], [ylo, yhi], [zlo, zhi]]``, m; shape (3, 2)."""
-        return np.array([[self._global(f"box{a}{s}", ctypes.c_double) for s in ("lo", "hi")]
-                         for a in "xyz"])
+        return np.array([[self._global(f"box{a}{s}") for s in ("lo", "hi")] for a in "xyz"])
 
     # ------------------------------------------------------------------ per-atom views
     def _refresh(self) -> None:
-        """Re-validate pointers and nlocal; rebuild views only if something moved."""
-        if not self._stale:
-            return
-        h = self._handle()
-        n = self.nlocal
-        if self._keys and n == self._keys[0]:
-            # After a run: atom-vector and fix per-atom arrays are (re)allocated together
-            # (AtomVec::grow calls every fix's grow_arrays), so nlocal and the first row
-            # of x decide.  Commands clear _keys and force the full check below.
-            p = self._lib.lammps_extract_atom(h, b"x")
-            if self._row0(int(p or 0), n, "x") == self._keys[1]:
-                self._stale = False
-                return
-        ptrs: dict[str, int] = {}
-        for name in _VEC_ARRAYS + _SCALAR_ARRAYS + _INT_ARRAYS:
-            p = self._lib.lammps_extract_atom(h, name.encode())
-            ptrs[name] = int(p or 0)
-        rows: dict[str, int] = {}
-        for name in _VEC_ARRAYS:
-            rows[name] = self._row0(ptrs[name], n, name)
-        for name in ("dragforce", "hdtorque"):
-            p = self._lib.lammps_extract_fix(h, name.encode(), 1, 2, 0, 0)
-            rows[name] = self._row0(int(p or 0), n, name) if p else 0
-        for wall in self._planes:
-            p = self._lib.lammps_extract_fix(h, f"force_{wall}".encode(), 1, 2, 0, 0)
-            if not p:
-                raise RuntimeError(f"plane wall {wall!r} disappeared (was it unfixed?)")
-            rows["wall:" + wall] = self._row0(int(p), n, wall)
-        keys = (n,) + tuple(rows.values()) + tuple(ptrs[k] for k in _SCALAR_ARRAYS + _INT_ARRAYS)
-        if keys != self._keys:
-            views: dict[str, np.ndarray] = {}
-            for name, r in rows.items():
-                views[name] = self._view(r, (n, 3), ctypes.c_double)
-            for name in _SCALAR_ARRAYS:
-                views[name] = self._view(ptrs[name], (n,), ctypes.c_double)
-            for name in _INT_ARRAYS:
-                views[name] = self._view(ptrs[name], (n,), ctypes.c_int)
-            self._views = views
-            self._keys = keys
-            ids = self._views["id"].astype(np.int64)
-            self._order = np.argsort(ids, kind="stable")
-            self._sorted_ids = ids[self._order]
-        self._nlocal = n
-        self._stale = False
-
-    @staticmethod
-    def _row0(ptr: int, n: int, name: str) -> int:
-        """First-row address of a ``double**`` array, after checking contiguity."""
-        if not ptr or n == 0:
-            return 0
-        rowp = ctypes.cast(ptr, ctypes.POINTER(ctypes.c_void_p))
-        first, last = int(rowp[0] or 0), int(rowp[n - 1] or 0)
-        if not first or last != first + 3 * 8 * (n - 1):
-            raise RuntimeError(f"per-atom array {name!r} is not one contiguous block")
-        return first
-
-    @staticmethod
-    def _view(address: int, shape: tuple[int, ...], ctype: type) -> np.ndarray:
-        if not address or shape[0] == 0:
-            return np.zeros(shape, dtype=np.float64 if ctype is ctypes.c_double else np.intc)
-        return np.ctypeslib.as_array(ctypes.cast(address, ctypes.POINTER(ctype)), shape=shape)
+        """Re-validate the per-atom views (:meth:`AtomArrays.refresh`)."""
+        self._atoms.refresh(self._handle(), self._planes)
 
     def _get(self, name: str) -> np.ndarray:
         self._refresh()
-        return self._views[name]
+        return self._atoms.views[name]
 
-    @property
-    def positions(self) -> np.ndarray:
-        """Zero-copy view of ``x``, m, shape (nlocal, 3), local order."""
-        return self._get("x")
+    # Zero-copy views, local order; do not keep one across a run, a command or
+    # add_sphere (see coupling.liggghts).
+    positions = _atom_view("x", "Zero-copy view of ``x``, m, shape (nlocal, 3), local order.")
+    velocities = _atom_view("v", "Zero-copy view of ``v``, m/s, shape (nlocal, 3), local order.")
+    omega = _atom_view("omega", "Zero-copy view of the angular velocity, rad/s, shape (nlocal, 3).")
+    forces = _atom_view("f", "Zero-copy view of ``f`` (total force of the last step), N, "
+                             "shape (nlocal, 3).")
+    radius = _atom_view("radius", "Zero-copy view of the radii, m, shape (nlocal,).")
 
-    @property
-    def velocities(self) -> np.ndarray:
-        """Zero-copy view of ``v``, m/s, shape (nlocal, 3), local order."""
-        return self._get("v")
-
-    @property
-    def omega(self) -> np.ndarray:
-        """Zero-copy view of the angular velocity, rad/s, shape (nlocal, 3)."""
-        return self._get("omega")
-
-    @property
-    def forces(self) -> np.ndarray:
-        """Zero-copy view of ``f`` (total force of the last step), N, shape (nlocal, 3)."""
-        return self._get("f")
-
-    @property
-    def torques(self) -> np.ndarray:
-        """Zero-copy view of ``torque``, N m, shape (nlocal, 3)."""
-        return self._get("torque")
-
-    @property
-    def radius(self) -> np.ndarray:
-        """Zero-copy view of the radii, m, shape (nlocal,)."""
-        return self._get("radius")
-
-    @property
-    def rmass(self) -> np.ndarray:
-        """Zero-copy view of the masses, kg, shape (nlocal,)."""
-        return self._get("rmass")
-
-    @property
-    def ids(self) -> np.ndarray:
-        """Zero-copy view of the atom ids, shape (nlocal,), local order."""
-        return self._get("id")
-
-    @property
-    def order(self) -> np.ndarray:
-        """Local indices sorted by atom id: ``positions[order]`` is in id order."""
-        self._refresh()
-        return self._order
+    # Copies with rows in increasing atom-id order (row k belongs to sorted_ids[k]).
+    positions_by_id = _atoms_by_id("x", "Positions, m, shape (natoms, 3), rows in id order.")
+    velocities_by_id = _atoms_by_id("v", "Velocities, m/s, shape (natoms, 3), rows in id order.")
+    omega_by_id = _atoms_by_id("omega", "Angular velocities, rad/s, shape (natoms, 3), rows in "
+                                        "id order.")
+    radius_by_id = _atoms_by_id("radius", "Radii, m, shape (natoms,), increasing id order.")
+    rmass_by_id = _atoms_by_id("rmass", "Masses, kg, shape (natoms,), increasing id order.")
 
     @property
     def sorted_ids(self) -> np.ndarray:
         """Atom ids in increasing order, shape (nlocal,): the row labels of ``*_by_id``."""
         self._refresh()
-        return self._sorted_ids
+        return self._atoms.sorted_ids
 
     def index_of_id(self, atom_ids: int | Sequence[int] | np.ndarray) -> np.ndarray:
         """Local indices of the given atom ids.
@@ -545,44 +325,20 @@ class Liggghts:
             An id that does not exist.
         """
         self._refresh()
+        ids, order = self._atoms.sorted_ids, self._atoms.order
         want = np.atleast_1d(np.asarray(atom_ids, dtype=np.int64))
-        pos = np.searchsorted(self._sorted_ids, want)
-        pos_c = np.minimum(pos, max(len(self._sorted_ids) - 1, 0))
-        if len(self._sorted_ids) == 0 or np.any(self._sorted_ids[pos_c] != want):
-            missing = want[(len(self._sorted_ids) == 0) | (self._sorted_ids[pos_c] != want)]
+        pos = np.searchsorted(ids, want)
+        pos_c = np.minimum(pos, max(len(ids) - 1, 0))
+        if len(ids) == 0 or np.any(ids[pos_c] != want):
+            missing = want[(len(ids) == 0) | (ids[pos_c] != want)]
             raise KeyError(f"no atom with id {missing.tolist()}; ids range "
-                           f"{self._sorted_ids[:1].tolist()}..{self._sorted_ids[-1:].tolist()}")
-        return self._order[pos_c]
-
-    def positions_by_id(self) -> np.ndarray:
-        """Positions, m, shape (natoms, 3), rows in increasing id order (a copy)."""
-        return self._get("x")[self._order]
-
-    def velocities_by_id(self) -> np.ndarray:
-        """Velocities, m/s, shape (natoms, 3), rows in increasing id order (a copy)."""
-        return self._get("v")[self._order]
-
-    def omega_by_id(self) -> np.ndarray:
-        """Angular velocities, rad/s, shape (natoms, 3), rows in increasing id order."""
-        return self._get("omega")[self._order]
-
-    def radius_by_id(self) -> np.ndarray:
-        """Radii, m, shape (natoms,), increasing id order."""
-        return self._get("radius")[self._order]
-
-    def rmass_by_id(self) -> np.ndarray:
-        """Masses, kg, shape (natoms,), increasing id order."""
-        return self._get("rmass")[self._order]
+                           f"{ids[:1].tolist()}..{ids[-1:].tolist()}")
+        return order[pos_c]
 
     def set_velocity(self, atom_id: int, velocity_m_s: Sequence[float]) -> None:
         """Set the velocity of one atom (written in place; no setup needed)."""
-        v = _finite_vector("velocity_m_s", velocity_m_s)
+        v = vector3("velocity_m_s", velocity_m_s)
         self._get("v")[self.index_of_id(atom_id)[0]] = v
-
-    def set_angular_velocity(self, atom_id: int, omega_rad_s: Sequence[float]) -> None:
-        """Set the angular velocity of one atom (written in place)."""
-        w = _finite_vector("omega_rad_s", omega_rad_s)
-        self._get("omega")[self.index_of_id(atom_id)[0]] = w
 
     # ------------------------------------------------------------------ particles
     def add_sphere(self, x: float, y: float, z: float, diameter_m: float,
@@ -605,12 +361,13 @@ class Liggghts:
         TypeError, ValueError
             Before anything is sent to LIGGGHTS.
         """
-        c = np.array([_finite_scalar(n, v) for n, v in (("x", x), ("y", y), ("z", z))])
-        d = _finite_scalar("diameter_m", diameter_m, positive=True)
-        rho = _finite_scalar("density_kg_m3", density_kg_m3, positive=True)
-        ntypes = int(self._global("ntypes", ctypes.c_int)) if self._has_global("ntypes") else 1
-        if isinstance(type, bool) or not isinstance(type, int | np.integer) or not (
-                1 <= int(type) <= ntypes):
+        c = np.array([real(n, v) for n, v in (("x", x), ("y", y), ("z", z))])
+        d = real("diameter_m", diameter_m, gt=0)
+        rho = real("density_kg_m3", density_kg_m3, gt=0)
+        has_ntypes = self._lib.has_global(self._handle(), "ntypes")
+        ntypes = int(self._global("ntypes")) if has_ntypes else 1
+        atom_type = integer("type", type)
+        if not 1 <= atom_type <= ntypes:
             raise ValueError(f"type must be an int in 1..{ntypes}, got {type!r}")
         box = self.box
         r = 0.5 * d
@@ -618,7 +375,7 @@ class Liggghts:
             raise ValueError(f"sphere at {c.tolist()} m with diameter {d} m is not inside "
                              f"the box {box.tolist()} m")
         before = self.natoms
-        self._send(f"create_atoms {int(type)} single {_num(c[0])} {_num(c[1])} {_num(c[2])} "
+        self._send(f"create_atoms {atom_type} single {_num(c[0])} {_num(c[1])} {_num(c[2])} "
                    f"units box")
         if self.natoms != before + 1:
             raise RuntimeError(f"create_atoms did not insert the sphere at {c.tolist()} "
@@ -627,17 +384,14 @@ class Liggghts:
         self._send(f"set atom {new_id} diameter {_num(d)} density {_num(rho)}")
         return new_id
 
-    def _has_global(self, name: str) -> bool:
-        return bool(self._lib.lammps_extract_global(self._handle(), name.encode()))
-
     def set_gravity(self, acceleration_m_s2: Sequence[float] | None) -> None:
         """Switch the wrapper's gravity on (a vector, m/s^2) or off (``None`` or zero).
 
         Uses its own ``fix emlbdem_gravity``, which adds to any gravity of the deck.
         """
-        g = None if acceleration_m_s2 is None else _finite_vector(
+        g = None if acceleration_m_s2 is None else vector3(
             "acceleration_m_s2", acceleration_m_s2)
-        if getattr(self, "_gravity_on", False):
+        if self._gravity_on:
             self._send("unfix emlbdem_gravity")
             self._gravity_on = False
         if g is not None and np.any(g != 0.0):
@@ -649,7 +403,7 @@ class Liggghts:
 
     # ------------------------------------------------------------------ external force
     def _has_coupling(self) -> bool:
-        return bool(self._lib.lammps_extract_fix(self._handle(), b"dragforce", 1, 2, 0, 0))
+        return bool(self._lib.fix_atom_array(self._handle(), "dragforce"))
 
     def set_external(self, force_n: np.ndarray, torque_nm: np.ndarray) -> None:
         """Hold a per-atom external force and torque from the next step on.
@@ -662,7 +416,7 @@ class Liggghts:
             Torque on each atom, N m, same row order.
 
         The values are held until the next call; the impulse over a run of N steps is
-        exactly force N dt (see the module docstring).
+        exactly force N dt (see :mod:`coupling.liggghts`).
 
         Raises
         ------
@@ -670,7 +424,7 @@ class Liggghts:
             Wrong shape, non-finite values, or no ``couple/lb/onetoone`` fix in the deck.
         """
         self._refresh()
-        n = self._nlocal
+        n = self._atoms.nlocal
         force = np.asarray(force_n, dtype=float)
         torque = np.asarray(torque_nm, dtype=float)
         for name, arr in (("force_n", force), ("torque_nm", torque)):
@@ -684,12 +438,13 @@ class Liggghts:
                              f"couple/lb/onetoone`: external forces need it")
         if self._needs_setup:
             self._setup()
-        drag, hdt = self._views["dragforce"], self._views["hdtorque"]
-        f, t = self._views["f"], self._views["torque"]
+        views, order = self._atoms.views, self._atoms.order
+        drag, hdt = views["dragforce"], views["hdtorque"]
+        f, t = views["f"], views["torque"]
         local_force = np.empty_like(force)
         local_torque = np.empty_like(torque)
-        local_force[self._order] = force
-        local_torque[self._order] = torque
+        local_force[order] = force
+        local_torque[order] = torque
         # f already holds the old external force (invariant): add only the change.
         f += local_force - drag
         t += local_torque - hdt
@@ -701,19 +456,19 @@ class Liggghts:
         if not self._has_coupling():
             raise ValueError("the deck has no couple/lb/onetoone fix")
         self._refresh()
-        return self._views["dragforce"][self._order], self._views["hdtorque"][self._order]
+        views, order = self._atoms.views, self._atoms.order
+        return views["dragforce"][order], views["hdtorque"][order]
 
     def _setup(self) -> None:
         """``run 0`` (setup), then restore the external force the setup left out of f."""
-        self._lib.lammps_command(self._handle(), b"run 0")
-        self._stale = True
-        self._keys = ()
+        self._lib.command(self._handle(), "run 0")
+        self._atoms.invalidate()
         self._needs_setup = False
         self._refresh()
-        if "dragforce" in self._views and self._views["dragforce"].shape[0] and \
-                self._has_coupling():
-            self._views["f"] += self._views["dragforce"]
-            self._views["torque"] += self._views["hdtorque"]
+        views = self._atoms.views
+        if "dragforce" in views and views["dragforce"].shape[0] and self._has_coupling():
+            views["f"] += views["dragforce"]
+            views["torque"] += views["hdtorque"]
 
     # ------------------------------------------------------------------ runs
     def run(self, nsteps: int, *, walls: WallMode = "mean") -> None:
@@ -756,7 +511,7 @@ class Liggghts:
 
             Without declared walls every mode runs in one command.
 
-        The exact-impulse invariant (module docstring) holds in every mode: sampling
+        The exact-impulse invariant (:mod:`coupling.liggghts`) holds in every mode: sampling
         fixes are created before the setup that precedes the run, and chunks advance
         with ``pre no`` only.
 
@@ -765,13 +520,8 @@ class Liggghts:
         TypeError, ValueError
             Bad ``nsteps`` or ``walls`` (before anything is sent).
         """
-        if isinstance(nsteps, bool) or not isinstance(nsteps, int | np.integer):
-            raise TypeError(f"nsteps must be an int, got {type(nsteps).__name__}")
-        if not 0 < nsteps <= _MAX_RUN:
-            raise ValueError(f"nsteps must be in 1..{_MAX_RUN}, got {nsteps}")
-        if walls not in _WALL_MODES:
-            raise ValueError(f"walls must be one of {_WALL_MODES}, got {walls!r}")
-        nsteps = int(nsteps)
+        nsteps = _step_count("nsteps", nsteps)
+        choice("walls", walls, _WALL_MODES)
         names = self.walls
         self._wall_mean = {}
         self._wall_trace = {}
@@ -793,7 +543,7 @@ class Liggghts:
         total = np.zeros(len(self._wall_values))
         for _ in range(nsteps // period):
             self._advance(period)
-            total += self._read_fix_vector(_WALL_MEAN_ID, len(self._wall_values))
+            total += self._read_wall_means()
         means = self._to_wall_forces(total / (nsteps // period))
         self._wall_mean = {name: means[i] for i, name in enumerate(names)}
 
@@ -801,8 +551,8 @@ class Liggghts:
         """Set up if needed, then ``run nsteps pre no post no``."""
         if self._needs_setup:
             self._setup()
-        self._lib.lammps_command(self._handle(), f"run {nsteps} pre no post no".encode())
-        self._stale = True
+        self._lib.command(self._handle(), f"run {nsteps} pre no post no")
+        self._atoms.moved()
 
     def _start_mean(self, period: int) -> None:
         """(Re-)create ``fix ave/time 1 period period`` over the wall values."""
@@ -851,18 +601,12 @@ class Liggghts:
         self._trace_path = None
         self._trace_offset = 0
 
-    def _read_fix_vector(self, fix_id: str, count: int) -> np.ndarray:
-        """Elements 0..count-1 of a fix's global vector (each malloc'd by LIGGGHTS)."""
-        h = self._handle()
-        key = fix_id.encode()
-        out = np.empty(count)
-        extract, free = self._lib.lammps_extract_fix, self._lib.lammps_free
-        for i in range(count):
-            p = extract(h, key, 0, 1, i, 0)
-            if not p:
-                raise RuntimeError(f"fix {fix_id} has no global vector (log: {self.log_path})")
-            out[i] = ctypes.c_double.from_address(p).value
-            free(p)
+    def _read_wall_means(self) -> np.ndarray:
+        """The averaging fix's global vector: the mean of each wall value, shape (3 nwalls,)."""
+        out = self._lib.fix_vector(self._handle(), _WALL_MEAN_ID, len(self._wall_values))
+        if out is None:
+            raise RuntimeError(f"fix {_WALL_MEAN_ID} has no global vector "
+                               f"(log: {self.log_path})")
         return out
 
     def _to_wall_forces(self, values: np.ndarray) -> np.ndarray:
@@ -904,11 +648,7 @@ class Liggghts:
             lookup returns NULL, LIGGGHTS raises nothing), or a bad ``chunk_steps``.
         """
         if chunk_steps is not None:
-            if isinstance(chunk_steps, bool) or not isinstance(chunk_steps, int | np.integer):
-                raise TypeError(f"chunk_steps must be an int or None, got "
-                                f"{type(chunk_steps).__name__}")
-            if not 0 < chunk_steps <= _MAX_RUN:
-                raise ValueError(f"chunk_steps must be in 1..{_MAX_RUN}, got {chunk_steps}")
+            chunk_steps = _step_count("chunk_steps", chunk_steps)
         plane = [plane] if isinstance(plane, str) else list(plane)
         mesh = [mesh] if isinstance(mesh, str) else list(mesh)
         for name in plane + mesh:
@@ -918,11 +658,11 @@ class Liggghts:
             raise ValueError(f"wall names repeat: {plane + mesh}")
         h = self._handle()
         for name in plane:
-            if not self._lib.lammps_extract_fix(h, f"force_{name}".encode(), 1, 2, 0, 0):
+            if not self._lib.fix_atom_array(h, f"force_{name}"):
                 raise ValueError(f"plane wall {name!r}: no per-atom force_{name}; is it a "
                                  f"`wall/gran ... primitive` fix with `store_force yes`?")
         for name in mesh:
-            if self._mesh_vector(name) is None:
+            if self._lib.fix_vector(h, name, 3) is None:
                 raise ValueError(f"mesh wall {name!r}: not a `fix mesh/surface/stress` "
                                  f"with a global force vector")
         if self._trace_path is not None:
@@ -943,12 +683,11 @@ class Liggghts:
         self._wall_values = values
         self._planes = plane
         self._meshes = mesh
-        self._stale = True
-        self._keys = ()
+        self._atoms.invalidate()
         self._wall_mean = {}
         self._wall_trace = {}
         if chunk_steps is not None and values:
-            self._start_mean(math.gcd(self.ntimestep, int(chunk_steps)))
+            self._start_mean(math.gcd(self.ntimestep, chunk_steps))
 
     @property
     def walls(self) -> tuple[str, ...]:
@@ -960,27 +699,17 @@ class Liggghts:
             raise KeyError(f"unknown wall {name!r}; known walls: {list(self.walls)} "
                            f"(declare them with declare_walls)")
 
-    def _mesh_vector(self, name: str) -> np.ndarray | None:
-        out = np.empty(3)
-        h = self._handle()
-        for i in range(3):
-            p = self._lib.lammps_extract_fix(h, name.encode(), 0, 1, i, 0)
-            if not p:
-                return None
-            out[i] = ctypes.cast(p, ctypes.POINTER(ctypes.c_double))[0]
-            self._lib.lammps_free(p)
-        return out
-
     def _read_walls(self) -> np.ndarray:
         """Force exerted by the particles on each declared wall, N, shape (nwalls, 3)."""
         self._refresh()
         out = np.empty((len(self._planes) + len(self._meshes), 3))
-        n = self._nlocal
+        n = self._atoms.nlocal
         for i, name in enumerate(self._planes):
             # force_<id> is the force ON the particles FROM the wall: reverse it.
-            out[i] = -self._views["wall:" + name].sum(axis=0) if n else 0.0
+            out[i] = -self._atoms.views["wall:" + name].sum(axis=0) if n else 0.0
+        h = self._handle()
         for j, name in enumerate(self._meshes):
-            vec = self._mesh_vector(name)
+            vec = self._lib.fix_vector(h, name, 3)
             if vec is None:
                 raise RuntimeError(f"mesh wall {name!r} disappeared")
             out[len(self._planes) + j] = vec
