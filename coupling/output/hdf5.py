@@ -1,7 +1,7 @@
-"""Run outputs: an HDF5 results file, atomic checkpoints and ParaView (VTK XML) files.
+"""The HDF5 results file of a run: :class:`H5Writer` writes it, :func:`open_results` reads it.
 
-HDF5 layout written by :class:`H5Writer` (``n`` records, ``P`` particles, fields on the
-lattice of :mod:`lbm`, arrays ``[z, y, x]``)::
+Layout (``n`` records, ``P`` particles, fields on the lattice of :mod:`lbm`, arrays
+``[z, y, x]``)::
 
     /                      attrs: format="emlbdem-results", format_version, status,
                                   scene_json, scene_toml (when given), versions_json,
@@ -27,55 +27,29 @@ attribute is ``"running"`` while writing, then ``"completed"`` or
 :func:`open_results` (read-only, SWMR): a file whose writer was killed keeps HDF5's
 "open for write" flag, which a plain ``h5py.File(path, "r")`` refuses (``h5clear -s``
 clears it) but an SWMR reader accepts.
-
-Checkpoints (:func:`write_checkpoint`, :func:`read_checkpoint`) are ``.npz`` files
-written to a temporary name and renamed into place, so a checkpoint on disk is always
-complete.
-
-VTK (:func:`write_vti`, :func:`write_vtp`, :class:`PvdCollection`, :class:`VtkSeries`):
-XML ImageData for the fluid (point data at the node positions, i.e. origin ``dx/2``),
-PolyData vertices for particles, and ``.pvd`` collections for time series; arrays are
-inline base64 (``format="binary"``, UInt64 size header), readable by ParaView and by
-:mod:`xml.etree.ElementTree` + :mod:`base64`.
 """
 
 from __future__ import annotations
 
-import base64
 import contextlib
 import datetime as _dt
 import json
-import math
 import os
 import shutil
 import subprocess
-import tempfile
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 from types import TracebackType
 from typing import Any, Self
-from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-__all__ = [
-    "FORMAT_VERSION",
-    "Checkpoint",
-    "H5Writer",
-    "PvdCollection",
-    "VtkSeries",
-    "open_results",
-    "read_checkpoint",
-    "software_versions",
-    "write_checkpoint",
-    "write_vti",
-    "write_vtp",
-]
+from coupling.output.arrays import numeric_array
+from lbm.arguments import choice, integer, real
 
-#: Version of the HDF5 layout above; bump on incompatible changes.
+#: Version of the layout above (and of the checkpoint header); bump on incompatible changes.
 FORMAT_VERSION = 1
 
 _RESERVED_WALL_NAMES = ("step", "time_s")
@@ -85,9 +59,9 @@ _CHUNK_TARGET_BYTES = 1 << 20  # ~1 MiB per chunk: good h5py throughput, small p
 def software_versions() -> dict[str, str]:
     """Versions of emlbdem, Python, numpy, numba, h5py and LIGGGHTS.
 
-    LIGGGHTS has no version query in its C API (see shared/notes/liggghts-library.md);
-    its version is the installed Debian package's (``dpkg-query``), or
-    ``"3.8 (package version not found)"`` when that cannot be asked.
+    LIGGGHTS has no version query in its C API; its version is the installed Debian
+    package's (``dpkg-query``), or ``"3.8 (package version not found)"`` when that cannot
+    be asked.
     """
     import platform
 
@@ -118,37 +92,9 @@ def _liggghts_version() -> str:
                 return res.stdout.strip()
     return "3.8 (package version not found)"
 
-
-def _require_int(name: str, value: Any, minimum: int = 0) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer):
-        raise TypeError(f"{name} must be an integer, got {type(value).__name__} {value!r}")
-    if value < minimum:
-        raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
-    return int(value)
-
-
-def _require_time(name: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise TypeError(f"{name} must be a number, got {type(value).__name__} {value!r}")
-    if not math.isfinite(float(value)):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return float(value)
-
-
-def _array(name: str, value: Any, shape: tuple[int, ...], dtype: Any = np.float64) -> np.ndarray:
-    arr = np.asarray(value)
-    if arr.shape != shape:
-        raise ValueError(f"{name} must have shape {shape}, got {arr.shape}")
-    if arr.dtype.kind not in "biuf":
-        raise TypeError(f"{name} must be numeric, got dtype {arr.dtype}")
-    return arr.astype(dtype, copy=False)
-
-
 def _rows_per_chunk(row_bytes: int, cap: int = 4096) -> int:
     return int(max(1, min(cap, _CHUNK_TARGET_BYTES // max(row_bytes, 1))))
 
-
-# --------------------------------------------------------------------------- HDF5
 
 
 class H5Writer:
@@ -202,7 +148,7 @@ class H5Writer:
         import h5py
 
         self.path = Path(path)
-        self.n_particles = _require_int("n_particles", n_particles)
+        self.n_particles = integer("n_particles", n_particles, ge=0)
         names = tuple(wall_names)
         for name in names:
             if not isinstance(name, str) or not name or "/" in name:
@@ -215,19 +161,15 @@ class H5Writer:
             raise ValueError(f"wall_names must be unique, got {list(names)}")
         self.wall_names = names
         if field_shape is not None:
-            shape = tuple(_require_int("field_shape", n, 1) for n in field_shape)
+            shape = tuple(integer("field_shape", n, ge=1) for n in field_shape)
             if len(shape) != 3:
                 raise ValueError(f"field_shape must be (nz, ny, nx), got {tuple(field_shape)}")
             self.field_shape: tuple[int, int, int] | None = (shape[0], shape[1], shape[2])
         else:
             self.field_shape = None
-        if field_dtype not in ("float32", "float64"):
-            raise ValueError(f"field_dtype must be 'float32' or 'float64', got {field_dtype!r}")
-        if field_units not in ("si", "lattice"):
-            raise ValueError(f"field_units must be 'si' or 'lattice', got {field_units!r}")
-        self.flush_interval_s = _require_time("flush_interval_s", flush_interval_s)
-        if self.flush_interval_s < 0:
-            raise ValueError(f"flush_interval_s must be >= 0, got {flush_interval_s!r}")
+        choice("field_dtype", field_dtype, ("float32", "float64"))
+        choice("field_units", field_units, ("si", "lattice"))
+        self.flush_interval_s = real("flush_interval_s", flush_interval_s, ge=0)
         scene_json = None
         if scene is not None:
             data = scene.to_dict() if hasattr(scene, "to_dict") else scene
@@ -315,7 +257,7 @@ class H5Writer:
             If ``path`` is not an emlbdem results file.
         """
         src = Path(path)
-        step_i = _require_int("step", step)
+        step_i = integer("step", step, ge=0)
         with open_results(src) as old:
             attrs = dict(old.attrs)
             if attrs.get("format") != "emlbdem-results":
@@ -371,8 +313,8 @@ class H5Writer:
 
     def _next_row(self, kind: str, step: Any, time_s: Any) -> tuple[int, int, float]:
         self._open_check()
-        step_i = _require_int("step", step)
-        t = _require_time("time_s", time_s)
+        step_i = integer("step", step, ge=0)
+        t = real("time_s", time_s)
         last = self._last_step.get(kind)
         if last is not None and step_i <= last:
             raise ValueError(f"{kind}: step must increase, got {step_i} after {last}")
@@ -430,10 +372,10 @@ class H5Writer:
             raise ValueError("this writer records no particles (n_particles = 0)")
         _, step_i, t = self._next_row("particles", step, time_s)
         p = self.n_particles
-        arrays = {"id": _array("ids", ids, (p,), np.int64)}
+        arrays = {"id": numeric_array("ids", ids, (p,), np.int64)}
         for name, value in (("position_m", position_m), ("velocity_m_s", velocity_m_s),
                             ("hydro_force_n", hydro_force_n), ("em_force_n", em_force_n)):
-            arrays[name] = _array(name, value, (p, 3))
+            arrays[name] = numeric_array(name, value, (p, 3))
         self._buffer("particles", step_i, t, arrays)
         self._done("particles", step_i)
 
@@ -449,7 +391,7 @@ class H5Writer:
             raise ValueError(f"forces_n must map exactly the walls {list(self.wall_names)}, "
                              f"got {given}")
         _, step_i, t = self._next_row("walls", step, time_s)
-        arrays = {name: _array(f"forces_n[{name!r}]", forces_n[name], (3,))
+        arrays = {name: numeric_array(f"forces_n[{name!r}]", forces_n[name], (3,))
                   for name in self.wall_names}
         self._buffer("walls", step_i, t, arrays)
         self._done("walls", step_i)
@@ -459,8 +401,8 @@ class H5Writer:
         if self.field_shape is None:
             raise ValueError("this writer records no fields (field_shape is None)")
         row, step_i, t = self._next_row("fields", step, time_s)
-        arrays = {"rho": _array("rho", rho, self.field_shape),
-                  "u": _array("u", u, (3, *self.field_shape))}
+        arrays = {"rho": numeric_array("rho", rho, self.field_shape),
+                  "u": numeric_array("u", u, (3, *self.field_shape))}
         self._grow(self._file["fields"], row, step_i, t, arrays)
         self._done("fields", step_i, force_flush=True)
 
@@ -497,7 +439,7 @@ class H5Writer:
         """Set ``status = "stopped: <reason> at step N"`` (N: ``step`` or the last step)."""
         if not isinstance(reason, str) or not reason.strip():
             raise ValueError(f"reason must be a non-empty string, got {reason!r}")
-        at = self.last_step if step is None else _require_int("step", step)
+        at = self.last_step if step is None else integer("step", step, ge=0)
         self._set_status(f"stopped: {reason.strip()} at step {at if at is not None else 0}")
 
     def close(self) -> None:
@@ -541,333 +483,3 @@ def open_results(path: str | os.PathLike[str]) -> Any:
     return h5py.File(Path(path), "r", libver="latest", swmr=True)
 
 
-# --------------------------------------------------------------------------- checkpoints
-
-_CKPT_META = "__emlbdem_checkpoint__"
-
-
-@dataclass(frozen=True)
-class Checkpoint:
-    """A checkpoint read back by :func:`read_checkpoint`."""
-
-    step: int
-    """Coupled step the state belongs to."""
-    time_s: float
-    """Simulated time [s]."""
-    arrays: dict[str, np.ndarray]
-    """The state arrays by name."""
-    meta: dict[str, Any]
-    """JSON metadata given at writing (e.g. the scene), {} if none."""
-
-
-def write_checkpoint(path: str | os.PathLike[str], state: Mapping[str, Any], step: int,
-                     time_s: float, *, meta: Mapping[str, Any] | None = None) -> Path:
-    """Write ``state`` atomically: to a temporary file in the same folder, fsync, rename.
-
-    Parameters
-    ----------
-    path
-        Target file; ``.npz`` is appended if missing.
-    state
-        Arrays by name (e.g. ``{"f": f, "x": positions}``); names must be identifiers.
-    step, time_s
-        Coupled step (>= 0) and simulated time [s].
-    meta
-        JSON-serialisable metadata (e.g. the scene dict).
-
-    Returns
-    -------
-    Path
-        The file written.
-    """
-    step_i = _require_int("step", step)
-    t = _require_time("time_s", time_s)
-    if not isinstance(state, Mapping) or not state:
-        raise ValueError("state must be a non-empty mapping of name -> array")
-    arrays: dict[str, np.ndarray] = {}
-    for name, value in state.items():
-        if not isinstance(name, str) or not name.isidentifier() or name.startswith("__"):
-            raise ValueError(f"state names must be identifiers not starting with '__', "
-                             f"got {name!r}")
-        arr = np.asarray(value)
-        if arr.dtype.kind not in "biufc":
-            raise TypeError(f"state[{name!r}] must be numeric, got dtype {arr.dtype}")
-        arrays[name] = arr
-    header = {"step": step_i, "time_s": t, "format_version": FORMAT_VERSION,
-              "meta": dict(meta) if meta is not None else {}}
-    try:
-        header_text = json.dumps(header)
-    except (TypeError, ValueError) as err:
-        raise TypeError(f"meta must be JSON-serialisable: {err}") from None
-    target = Path(path)
-    if target.suffix != ".npz":
-        target = target.with_name(target.name + ".npz")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays, **{_CKPT_META: np.array(header_text)})
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    try:  # make the rename durable
-        dir_fd = os.open(target.parent, os.O_RDONLY)
-    except OSError:
-        return target
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
-    return target
-
-
-def read_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:
-    """Read a checkpoint written by :func:`write_checkpoint`.
-
-    Raises
-    ------
-    ValueError
-        If the file is not an emlbdem checkpoint.
-    """
-    with np.load(Path(path), allow_pickle=False) as data:
-        if _CKPT_META not in data.files:
-            raise ValueError(f"{path} is not an emlbdem checkpoint (no {_CKPT_META} entry)")
-        header = json.loads(str(data[_CKPT_META][()]))
-        arrays = {k: data[k] for k in data.files if k != _CKPT_META}
-    return Checkpoint(step=int(header["step"]), time_s=float(header["time_s"]),
-                      arrays=arrays, meta=header.get("meta", {}))
-
-
-# --------------------------------------------------------------------------- VTK
-
-_VTK_TYPES = {"f4": "Float32", "f8": "Float64", "i4": "Int32", "i8": "Int64",
-              "u1": "UInt8", "u4": "UInt32", "u8": "UInt64"}
-
-
-def _field_data(name: str, value: float) -> str:
-    """``<FieldData>`` with one Float64 value (VTK needs ``NumberOfTuples`` there)."""
-    array = _data_array(name, np.array([value], dtype=np.float64), 1)
-    return ("    <FieldData>" + array.replace("<DataArray ", '<DataArray NumberOfTuples="1" ', 1)
-            + "</FieldData>\n")
-
-
-def _data_array(name: str, values: np.ndarray, components: int) -> str:
-    """One inline base64 ``DataArray``: UInt64 byte-count header, then the data, each
-    base64-encoded separately (the VTK XML "binary" format)."""
-    arr = np.ascontiguousarray(values)
-    if arr.dtype.kind == "b":
-        arr = arr.astype(np.uint8)
-    arr = arr.astype(arr.dtype.newbyteorder("<"), copy=False)
-    key = f"{arr.dtype.kind}{arr.dtype.itemsize}"
-    if key not in _VTK_TYPES:
-        arr = arr.astype(np.float64)
-        key = "f8"
-    header = np.array([arr.nbytes], dtype="<u8").tobytes()
-    payload = base64.b64encode(header).decode() + base64.b64encode(arr.tobytes()).decode()
-    return (f'<DataArray type="{_VTK_TYPES[key]}" Name={quoteattr(name)} '
-            f'NumberOfComponents="{components}" format="binary">{payload}</DataArray>')
-
-
-def _write_text_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-
-
-def _vtk_header(kind: str) -> str:
-    return ('<?xml version="1.0"?>\n'
-            f'<VTKFile type="{kind}" version="1.0" byte_order="LittleEndian" '
-            'header_type="UInt64">\n')
-
-
-def write_vti(path: str | os.PathLike[str], rho: Any, u: Any, dx_m: float,
-              origin_m: Sequence[float] = (0.0, 0.0, 0.0), *,
-              point_data: Mapping[str, Any] | None = None,
-              time_s: float | None = None) -> Path:
-    """Write a fluid snapshot as VTK XML ImageData (``.vti``).
-
-    Parameters
-    ----------
-    path
-        Output file.
-    rho
-        Density ``rho[z, y, x]``, shape ``(nz, ny, nx)``.
-    u
-        Velocity ``u[d, z, y, x]``, shape ``(3, nz, ny, nx)``.
-    dx_m
-        Lattice spacing [m] (the image spacing).
-    origin_m
-        Position of the domain corner; the first node is at ``origin + dx/2`` (see
-        :mod:`lbm`).
-    point_data
-        Further scalar fields ``[z, y, x]`` (e.g. the solid fraction) by name.
-    time_s
-        Stored as the ``TimeValue`` field data when given.
-
-    Returns
-    -------
-    Path
-        The file written.
-    """
-    rho_a = np.asarray(rho)
-    if rho_a.ndim != 3:
-        raise ValueError(f"rho must have shape (nz, ny, nx), got {rho_a.shape}")
-    nz, ny, nx = rho_a.shape
-    u_a = _array("u", u, (3, nz, ny, nx), np.asarray(u).dtype)
-    dx = _require_time("dx_m", dx_m)
-    if dx <= 0:
-        raise ValueError(f"dx_m must be > 0, got {dx_m!r}")
-    origin = _array("origin_m", origin_m, (3,))
-    first = [float(v) for v in origin + 0.5 * dx]
-    arrays = [_data_array("rho", rho_a.ravel(), 1),
-              _data_array("velocity", np.moveaxis(u_a, 0, -1).reshape(-1, 3), 3)]
-    for name, value in (point_data or {}).items():
-        arrays.append(_data_array(name, _array(f"point_data[{name!r}]", value, (nz, ny, nx),
-                                               np.asarray(value).dtype).ravel(), 1))
-    extent = f"0 {nx - 1} 0 {ny - 1} 0 {nz - 1}"
-    parts = [_vtk_header("ImageData"),
-             (f'  <ImageData WholeExtent="{extent}" Origin="{first[0]!r} {first[1]!r} '
-             f'{first[2]!r}" Spacing="{dx!r} {dx!r} {dx!r}">\n')]
-    if time_s is not None:
-        parts.append(_field_data("TimeValue", _require_time("time_s", time_s)))
-    parts += [f'    <Piece Extent="{extent}">\n',
-              '      <PointData Scalars="rho" Vectors="velocity">\n']
-    parts += [f"        {a}\n" for a in arrays]
-    parts += ["      </PointData>\n", "      <CellData/>\n", "    </Piece>\n",
-              "  </ImageData>\n", "</VTKFile>\n"]
-    out = Path(path)
-    _write_text_atomic(out, "".join(parts))
-    return out
-
-
-def write_vtp(path: str | os.PathLike[str], position_m: Any, radius_m: Any, ids: Any,
-              velocity_m_s: Any, force_n: Any, *,
-              point_data: Mapping[str, Any] | None = None,
-              time_s: float | None = None) -> Path:
-    """Write particles as VTK XML PolyData vertices (``.vtp``).
-
-    Parameters
-    ----------
-    path
-        Output file.
-    position_m
-        Centres, shape ``(P, 3)`` [m].
-    radius_m
-        Radii, shape ``(P,)`` [m] (use ParaView's Glyph filter, scale by ``radius``).
-    ids
-        Particle ids, shape ``(P,)``.
-    velocity_m_s
-        Shape ``(P, 3)`` [m/s].
-    force_n
-        Shape ``(P, 3)`` [N] (e.g. hydrodynamic + electromagnetic).
-    point_data
-        Further per-particle arrays, shape ``(P,)`` or ``(P, k)``, by name.
-    time_s
-        Stored as the ``TimeValue`` field data when given.
-    """
-    pos = np.asarray(position_m, dtype=np.float64)
-    if pos.ndim != 2 or pos.shape[1] != 3:
-        raise ValueError(f"position_m must have shape (P, 3), got {pos.shape}")
-    n = pos.shape[0]
-    arrays = [_data_array("radius", _array("radius_m", radius_m, (n,)), 1),
-              _data_array("id", _array("ids", ids, (n,), np.int64), 1),
-              _data_array("velocity", _array("velocity_m_s", velocity_m_s, (n, 3)), 3),
-              _data_array("force", _array("force_n", force_n, (n, 3)), 3)]
-    for name, value in (point_data or {}).items():
-        arr = np.asarray(value)
-        if arr.shape[:1] != (n,) or arr.ndim > 2:
-            raise ValueError(f"point_data[{name!r}] must have shape (P,) or (P, k) with "
-                             f"P = {n}, got {arr.shape}")
-        arrays.append(_data_array(name, arr, 1 if arr.ndim == 1 else arr.shape[1]))
-    parts = [_vtk_header("PolyData"), "  <PolyData>\n"]
-    if time_s is not None:
-        parts.append(_field_data("TimeValue", _require_time("time_s", time_s)))
-    parts += [(f'    <Piece NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="0" '
-              'NumberOfStrips="0" NumberOfPolys="0">\n'),
-              '      <PointData Scalars="radius" Vectors="velocity">\n']
-    parts += [f"        {a}\n" for a in arrays]
-    parts += ["      </PointData>\n",
-              "      <Points>" + _data_array("Points", pos, 3) + "</Points>\n",
-              "      <Verts>" + _data_array("connectivity", np.arange(n, dtype=np.int64), 1)
-              + _data_array("offsets", np.arange(1, n + 1, dtype=np.int64), 1) + "</Verts>\n",
-              "    </Piece>\n", "  </PolyData>\n", "</VTKFile>\n"]
-    out = Path(path)
-    _write_text_atomic(out, "".join(parts))
-    return out
-
-
-class PvdCollection:
-    """A ParaView ``.pvd`` time-series collection, rewritten (atomically) on every add so
-    an interrupted run still leaves a valid collection.
-
-    Parameters
-    ----------
-    path
-        The ``.pvd`` file; dataset files are referenced relative to its folder.
-    """
-
-    def __init__(self, path: str | os.PathLike[str]) -> None:
-        self.path = Path(path)
-        self.entries: list[tuple[float, str]] = []
-
-    def add(self, time_s: float, file: str | os.PathLike[str]) -> None:
-        """Add the dataset ``file`` at time ``time_s`` [s] and rewrite the collection."""
-        t = _require_time("time_s", time_s)
-        rel = os.path.relpath(Path(file), self.path.parent)
-        self.entries.append((t, Path(rel).as_posix()))
-        lines = ['<?xml version="1.0"?>\n',
-                 '<VTKFile type="Collection" version="1.0" byte_order="LittleEndian">\n',
-                 "  <Collection>\n"]
-        lines += [f'    <DataSet timestep="{t!r}" group="" part="0" file={quoteattr(f)}/>\n'
-                  for t, f in self.entries]
-        lines += ["  </Collection>\n", "</VTKFile>\n"]
-        _write_text_atomic(self.path, "".join(lines))
-
-
-class VtkSeries:
-    """Fluid and particle VTK time series in one folder: ``fluid_<step>.vti`` +
-    ``fluid.pvd`` and ``particles_<step>.vtp`` + ``particles.pvd``.
-
-    Parameters
-    ----------
-    directory
-        Folder (created).
-    dx_m
-        Lattice spacing [m] for the fluid files.
-    origin_m
-        Domain corner [m].
-    """
-
-    def __init__(self, directory: str | os.PathLike[str], dx_m: float,
-                 origin_m: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
-        self.directory = Path(directory)
-        self.directory.mkdir(parents=True, exist_ok=True)
-        self.dx_m = _require_time("dx_m", dx_m)
-        if self.dx_m <= 0:
-            raise ValueError(f"dx_m must be > 0, got {dx_m!r}")
-        self.origin_m = tuple(float(v) for v in _array("origin_m", origin_m, (3,)))
-        self.fluid = PvdCollection(self.directory / "fluid.pvd")
-        self.particles = PvdCollection(self.directory / "particles.pvd")
-
-    def write_fluid(self, step: int, time_s: float, rho: Any, u: Any,
-                    point_data: Mapping[str, Any] | None = None) -> Path:
-        """Write ``fluid_<step>.vti`` and add it to ``fluid.pvd``."""
-        step_i = _require_int("step", step)
-        out = write_vti(self.directory / f"fluid_{step_i:08d}.vti", rho, u, self.dx_m,
-                        self.origin_m, point_data=point_data, time_s=time_s)
-        self.fluid.add(time_s, out)
-        return out
-
-    def write_particles(self, step: int, time_s: float, position_m: Any, radius_m: Any,
-                        ids: Any, velocity_m_s: Any, force_n: Any,
-                        point_data: Mapping[str, Any] | None = None) -> Path:
-        """Write ``particles_<step>.vtp`` and add it to ``particles.pvd``."""
-        step_i = _require_int("step", step)
-        out = write_vtp(self.directory / f"particles_{step_i:08d}.vtp", position_m, radius_m,
-                        ids, velocity_m_s, force_n, point_data=point_data, time_s=time_s)
-        self.particles.add(time_s, out)
-        return out
