@@ -14,7 +14,7 @@ One coupled step of length ``dt_LBM = N dt_DEM`` (Derived.dem_substeps = N):
 Only the parts a scene needs are built: no lattice without a fluid, no IMB without
 particles, no EM object without a charge and a field (or Coulomb/Biot-Savart between
 charges), no magnetic term when B = 0.  :attr:`RunSummary.active_parts` lists them and
-:attr:`RunSummary.timings_s` the time each took.
+:attr:`RunSummary.timings_s` the time each took (:mod:`coupling.run_summary`).
 
 Stability: the scene validation (:mod:`coupling.scene`) already refuses unstable input
 (tau, lattice Mach from the oscillating-sphere estimate, DEM step vs Rayleigh time);
@@ -30,12 +30,13 @@ import json
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Self
 
 import numpy as np
 
+from coupling.run_summary import RunSummary, SimulationError
 from coupling.scene import (
     BoxDomain,
     FractureDomain,
@@ -46,65 +47,12 @@ from coupling.scene import (
     neighbor_skin_m,
     particle_speed_estimate,
 )
+from lbm.arguments import integer
 
 #: Part names used in the run summary and the coupled benchmark.
 PARTS = ("lbm", "imb_map", "imb_force", "em", "dem", "output", "health")
 
 _WEIGHTING_NAMES = {"eps": "epsilon", "noble_torczynski": "noble_torczynski"}
-
-
-class SimulationError(RuntimeError):
-    """A run stopped because its state went bad.
-
-    Attributes
-    ----------
-    step : coupled step at which the problem was detected.
-    checkpoint : path of the last good state written, or None.
-    """
-
-    def __init__(self, message: str, step: int, checkpoint: Path | None = None) -> None:
-        super().__init__(message)
-        self.step = step
-        self.checkpoint = checkpoint
-
-
-@dataclass
-class RunSummary:
-    """What a run did."""
-
-    status: str
-    """``"completed"`` or ``"stopped: <reason>"``."""
-    steps: int
-    """Coupled steps done."""
-    simulated_s: float
-    """Simulated time [s]."""
-    wall_s: float
-    """Wall-clock time of the stepping loop [s]."""
-    active_parts: list[str]
-    """Solver parts and force terms that were built and computed."""
-    timings_s: dict[str, float]
-    """Seconds spent per part (``orchestration`` is the rest of the loop)."""
-    outputs: dict[str, str] = field(default_factory=dict)
-    """Files written (kind -> path)."""
-
-    def to_dict(self) -> dict[str, Any]:
-        """Plain-value dict (JSON-ready)."""
-        return {"status": self.status, "steps": self.steps, "simulated_s": self.simulated_s,
-                "wall_s": self.wall_s, "active_parts": self.active_parts,
-                "timings_s": self.timings_s, "outputs": self.outputs}
-
-    def format(self) -> str:
-        """A short human-readable report."""
-        lines = [f"status: {self.status}",
-                 (f"steps: {self.steps}   simulated: {self.simulated_s:.6g} s   "
-                  f"wall: {self.wall_s:.2f} s"),
-                 "active: " + (", ".join(self.active_parts) or "nothing")]
-        total = max(self.wall_s, 1e-12)
-        for name, sec in self.timings_s.items():
-            lines.append(f"  {name:<14s} {sec:9.3f} s  {100.0 * sec / total:5.1f} %")
-        for kind, path in self.outputs.items():
-            lines.append(f"{kind}: {path}")
-        return "\n".join(lines)
 
 
 @dataclass(frozen=True)
@@ -185,9 +133,7 @@ class CoupledSimulation:
                  health_interval: int = 50, overwrite: bool = True) -> None:
         if not isinstance(scene, Scene):
             raise TypeError(f"scene must be a coupling.scene.Scene, got {type(scene).__name__}")
-        if isinstance(health_interval, bool) or not isinstance(health_interval, int) \
-                or health_interval < 1:
-            raise ValueError(f"health_interval must be an int >= 1, got {health_interval!r}")
+        health_interval = integer("health_interval", health_interval, ge=1)
         self.scene = scene
         self.out_dir = Path(out_dir)
         self.scene_toml = scene_toml
@@ -270,7 +216,6 @@ class CoupledSimulation:
                 self.active_parts.append("imb")
         if self.particles.n:
             self._build_em()
-        if self.particles.n:
             self.active_parts.append("walls")
         # allocate (and fault in) the last-good-state buffer now, not in the first timed
         # step of run(): its page faults varied by ~40 ms between runs of fracture_35

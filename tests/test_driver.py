@@ -97,9 +97,9 @@ def test_two_charges_in_vacuum_through_the_driver(tmp_path):
     """Coulomb repulsion of two free equal charges (no fluid, no contact).
 
     Energy conservation: each moves at v(r) = sqrt(k q^2 (1/r0 - 1/r) / m)
-    (validation.md section 5, corrected for two free charges). The DEM holds each force
+    (lbm.analytic.coulomb_separation_speed, for two free charges). The DEM holds each force
     over one step (em_interval 1), a first-order error ~ dt / (time of flight) ~ 1e-4 here,
-    so 0.5 % (the issue's tolerance) is a loose but meaningful bound.
+    so 0.5 % (the required accuracy) is a loose but meaningful bound.
     """
     q, d_m, rho = 1e-10, 1e-4, 2650.0
     r0 = 1e-3
