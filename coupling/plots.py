@@ -19,8 +19,9 @@ def _field_direction(scene: Scene) -> np.ndarray:
 
 def analytic_amplitudes(scene: Scene) -> tuple[float, float] | None:
     """Steady-state displacement and velocity amplitudes of the first particle under
-    ``q E0 sin(wt)`` in the scene's fluid (Landau & Lifshitz, validation.md section 2), or
-    None when the scene has no fluid, charge or oscillating field."""
+    ``q E0 sin(wt)`` in the scene's fluid (Landau & Lifshitz,
+    :func:`lbm.analytic.oscillating_sphere_response`), or None when the scene has no
+    fluid, charge or oscillating field."""
     from lbm.analytic import oscillating_sphere_response
 
     if not (scene.fluid.enabled and scene.particles and scene.electric is not None

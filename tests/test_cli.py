@@ -1,3 +1,4 @@
+import importlib.util
 import subprocess
 import sys
 
@@ -23,4 +24,5 @@ def test_unknown_command_is_a_clear_error(capsys):
 
 def test_every_listed_command_names_a_module():
     for words, (module, text) in COMMANDS.items():
-        assert module.count(".") == 1 and text, words
+        assert module.startswith("coupling.") and text, words
+        assert importlib.util.find_spec(module) is not None, (words, module)
