@@ -178,9 +178,9 @@ def _pair_fields(i, j, positions, velocities, charges, radii, periodic, box_m, s
     """Fields (Ex, Ey, Ez, Bx, By, Bz) of source j at target i (zeros when not counted).
 
     ``scales = (cutoff2, coulomb_k, mu0_over_4pi)``: the squared cutoff [m^2] and the
-    constants of :func:`pair_fields_direct`.  The arrays come one by one, not as the
-    kernels' bundles: unpacking a bundle here, once per pair, costs reference counting
-    (measured 1.5-1.7x the cell-list sum).
+    constants of :func:`pair_fields_direct`.  The arrays come one by one:
+    :func:`pair_fields_cells` unpacks its bundles once, as unpacking one per pair (or per
+    row) costs reference counting (measured 1.5-1.7x, and 1.02-1.03x, the cell-list sum).
     """
     cutoff2, coulomb_k, mu0_over_4pi = scales
     dx = _minimum_image(positions[i, 0] - positions[j, 0], box_m[0], periodic[0])
@@ -402,13 +402,12 @@ def _neighbour_range(c, n, periodic):  # pragma: no cover
 
 
 @numba.njit(cache=True, inline="always")
-def _cells_row(i, particles, domain, scales, do_coulomb, do_biot, cells):  # pragma: no cover
+def _cells_row(i, positions, velocities, charges, radii, periodic, box_m, scales, do_coulomb,
+               do_biot, cells):  # pragma: no cover
     """Fields at particle i summed over the particles of the neighbouring cells.
 
-    ``scales`` as in :func:`_pair_fields`; the other bundles as in :func:`pair_fields_cells`.
+    Arguments as in :func:`_pair_fields`; ``cells`` as in :func:`pair_fields_cells`.
     """
-    positions, velocities, charges, radii = particles
-    periodic, box_m = domain
     ncell, cell_head, cell_next, cell_ijk = cells
     nx = ncell[0]
     ny = ncell[1]
@@ -449,10 +448,13 @@ def pair_fields_cells(particles, domain, constants, do_coulomb, do_biot, cells, 
     cells of each particle's cell are searched.  Other parameters as in
     :func:`pair_fields_direct`.
     """
+    positions, velocities, charges, radii = particles
+    periodic, box_m = domain
     cutoff_m, coulomb_k, mu0_over_4pi = constants
     scales = (cutoff_m * cutoff_m, coulomb_k, mu0_over_4pi)
-    for i in numba.prange(particles[0].shape[0]):
-        f = _cells_row(i, particles, domain, scales, do_coulomb, do_biot, cells)
+    for i in numba.prange(positions.shape[0]):
+        f = _cells_row(i, positions, velocities, charges, radii, periodic, box_m, scales,
+                       do_coulomb, do_biot, cells)
         _store_row(i, f, do_coulomb, do_biot, e_out, b_out)
 
 
