@@ -1,4 +1,3 @@
-import importlib.util
 import subprocess
 import sys
 
@@ -23,6 +22,9 @@ def test_unknown_command_is_a_clear_error(capsys):
 
 
 def test_every_listed_command_names_a_module():
+    import importlib
+
     for words, (module, text) in COMMANDS.items():
         assert module.startswith("coupling.") and text, words
-        assert importlib.util.find_spec(module) is not None, (words, module)
+        mod = importlib.import_module(module)
+        assert callable(mod.add_arguments) and callable(mod.main), words
