@@ -6,7 +6,7 @@ import argparse
 
 import numpy as np
 
-from coupling import bench_coupled
+from coupling.checks import bench_coupled
 from coupling.scene import scene_from_dict
 
 

@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from coupling import reproduce
 from coupling.scene import SceneError, scene_from_dict
+from coupling.studies import reproduce
 from coupling.studies.reproduce import (
     SCALES,
     Physical,

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from coupling import snr
+from coupling.studies import snr
 from coupling.studies.parameters import SHALE
 
 # Plain float arithmetic of a handful of operations: 1e-14 relative is rounding only.

@@ -9,8 +9,9 @@ import math
 
 import pytest
 
-from coupling import bench_coupled, study_stability
+from coupling.checks import bench_coupled
 from coupling.scene import scene_from_dict
+from coupling.studies import stability as study_stability
 from coupling.studies.stability import Point, preflight
 
 

@@ -8,7 +8,7 @@ import json
 
 import pytest
 
-from coupling import study_tradeoff as st
+from coupling.studies import tradeoff as st
 
 
 def _rows():

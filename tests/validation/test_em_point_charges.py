@@ -13,7 +13,7 @@ import math
 
 import pytest
 
-from coupling import em_validation as ev
+from coupling.checks import em as ev
 from coupling.cli import main
 
 
