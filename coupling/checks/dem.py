@@ -29,8 +29,9 @@ import numpy as np
 from coupling.checks.lammps import ImpactMetrics, child_environment, contact_metrics
 from coupling.deck_check import DEFAULT_BINARY, format_variables
 from coupling.liggghts import BOX_WALLS, Liggghts
+from liggghts_inputs import DECK_DIR
 
-INPUTS = Path(__file__).resolve().parent.parent / "liggghts_inputs"
+INPUTS = DECK_DIR
 BOX_DECK = INPUTS / "box.in"
 WALL_DECK = INPUTS / "impact_wall.in"
 PAIR_DECK = INPUTS / "impact_pair.in"
@@ -245,7 +246,7 @@ def lammps_metrics(timeout_s: float = 300.0) -> dict[str, ImpactMetrics]:
         argv += ["--" + name.replace("_", "-"), format(value, ".17g")]
     proc = subprocess.run(argv, env=child_environment(), capture_output=True, text=True,
                           timeout=timeout_s, check=False,
-                          cwd=str(Path(__file__).resolve().parent.parent))
+                          cwd=str(DECK_DIR.parent))
     if proc.returncode != 0:
         raise RuntimeError(f"the LAMMPS child failed (status {proc.returncode}):\n"
                            f"{proc.stderr[-3000:]}")

@@ -26,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
+from liggghts_inputs import DECK_DIR
+
 #: LAMMPS decks (their variables mirror liggghts_inputs/impact_*.in).
-LAMMPS_WALL_DECK = Path(__file__).resolve().parent.parent / "liggghts_inputs" / \
-    "lammps_impact_wall.in"
-LAMMPS_PAIR_DECK = Path(__file__).resolve().parent.parent / "liggghts_inputs" / \
-    "lammps_impact_pair.in"
+LAMMPS_WALL_DECK = DECK_DIR / "lammps_impact_wall.in"
+LAMMPS_PAIR_DECK = DECK_DIR / "lammps_impact_pair.in"
 
 
 @dataclass(frozen=True)
