@@ -1,9 +1,10 @@
 """The driven oscillating sphere: a free sphere under ``F0 sin(omega t)`` in a periodic box.
 
 The reference problem of Landau & Lifshitz, *Fluid Mechanics*, Sec. 24, problem 5
-(``/work/shared/reference/validation.md`` Sec. 2; :func:`lbm.analytic.oscillating_sphere_response`),
-which is also the physics of the seed paper's single-particle test (Leonardi et al. 2016,
-Sec. 3.1: a charge ``q`` driven by ``q E0 sin(omega t)``, Eq. 22).
+(:func:`lbm.analytic.oscillating_sphere_response`; valid for ``|X| << a`` in a container much
+larger than ``a`` and the penetration depth ``delta``), which is also the physics of the seed
+paper's single-particle test (Leonardi et al. 2016, Sec. 3.1: a charge ``q`` driven by
+``q E0 sin(omega t)``, Eq. 22).
 
 Why a lattice-unit set-up and not :class:`coupling.driver.CoupledSimulation`
 -------------------------------------------------------------------------------
@@ -80,7 +81,9 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from coupling.signals import fit_sinusoid_drift
 from lbm.analytic import OscillatingSphereResponse, oscillating_sphere_response
+from lbm.arguments import choice, integer, real
 from lbm.equilibrium import equilibrium
 from lbm.imb import OPERATORS, SOLID_FRACTION_METHODS, WEIGHTINGS, IMBCoupling
 from lbm.lattice import C
@@ -88,7 +91,6 @@ from lbm.lattice import C
 __all__ = [
     "OscillatingSphereCase",
     "OscillatingSphereResult",
-    "fit_sinusoid_drift",
     "run_oscillating_sphere",
 ]
 
@@ -97,34 +99,6 @@ _CS = 1.0 / math.sqrt(3.0)
 
 #: How the momentum of the fluid inside the sphere is given back to it (module docstring).
 INTERIOR_MODELS: tuple[str, ...] = ("measured", "sphere", "weights", "none")
-
-
-def _number(name: str, value: object, *, gt: float | None = None,
-            ge: float | None = None) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a real number; got {type(value).__name__} {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be finite; got {value!r}")
-    if gt is not None and not v > gt:
-        raise ValueError(f"{name} must be > {gt}; got {value!r}")
-    if ge is not None and not v >= ge:
-        raise ValueError(f"{name} must be >= {ge}; got {value!r}")
-    return v
-
-
-def _integer(name: str, value: object, *, ge: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be an int; got {type(value).__name__} {value!r}")
-    if value < ge:
-        raise ValueError(f"{name} must be >= {ge}; got {value!r}")
-    return int(value)
-
-
-def _choice(name: str, value: object, allowed: tuple[str, ...]) -> str:
-    if not isinstance(value, str) or value not in allowed:
-        raise ValueError(f"{name} must be one of {list(allowed)}; got {value!r}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -167,27 +141,27 @@ class OscillatingSphereCase:
     interior: str = "measured"
 
     def __post_init__(self) -> None:
-        _number("radius", self.radius, gt=0.5)
-        _number("a_over_delta", self.a_over_delta, gt=0.0)
-        t = _number("tau", self.tau, gt=0.5)
+        real("radius", self.radius, gt=0.5)
+        real("a_over_delta", self.a_over_delta, gt=0.0)
+        t = real("tau", self.tau, gt=0.5)
         if t > 5.0:
             raise ValueError(f"tau must be <= 5 (BGK accuracy); got {self.tau!r}")
-        _number("box_over_radius", self.box_over_radius, gt=2.0)
-        _number("density_ratio", self.density_ratio, gt=1.0)
-        x = _number("amplitude_over_radius", self.amplitude_over_radius, gt=0.0)
+        real("box_over_radius", self.box_over_radius, gt=2.0)
+        real("density_ratio", self.density_ratio, gt=1.0)
+        x = real("amplitude_over_radius", self.amplitude_over_radius, gt=0.0)
         if x > 0.5:
             raise ValueError("amplitude_over_radius must be <= 0.5 (the reference is linear, "
                              f"|X| << a); got {self.amplitude_over_radius!r}")
-        cyc = _number("cycles", self.cycles, gt=0.0)
-        fit = _number("fit_cycles", self.fit_cycles, gt=0.0)
+        cyc = real("cycles", self.cycles, gt=0.0)
+        fit = real("fit_cycles", self.fit_cycles, gt=0.0)
         if fit >= cyc:
             raise ValueError(f"fit_cycles must be < cycles = {cyc}; got {self.fit_cycles!r}")
-        _choice("weighting", self.weighting, WEIGHTINGS)
-        _choice("operator", self.operator, OPERATORS)
-        _choice("solid_fraction", self.solid_fraction, SOLID_FRACTION_METHODS)
-        _integer("subcells", self.subcells, ge=1)
-        _integer("force_interval", self.force_interval, ge=1)
-        _choice("interior", self.interior, INTERIOR_MODELS)
+        choice("weighting", self.weighting, WEIGHTINGS)
+        choice("operator", self.operator, OPERATORS)
+        choice("solid_fraction", self.solid_fraction, SOLID_FRACTION_METHODS)
+        integer("subcells", self.subcells, ge=1)
+        integer("force_interval", self.force_interval, ge=1)
+        choice("interior", self.interior, INTERIOR_MODELS)
         side = self.box_nodes
         if side < math.ceil(2.0 * self.radius) + 3:
             raise ValueError(f"box_over_radius: the box of {side} nodes is too small for a "
@@ -215,7 +189,7 @@ class OscillatingSphereCase:
         acoustic_ratio : ``omega L / (2 pi c_s)``, in (0, 1).
         **kwargs : the other fields (not ``tau``).
         """
-        r = _number("acoustic_ratio", acoustic_ratio, gt=0.0)
+        r = real("acoustic_ratio", acoustic_ratio, gt=0.0)
         if r >= 1.0:
             raise ValueError(f"acoustic_ratio must be < 1 (below the first box mode); got {r}")
         if "tau" in kwargs:
@@ -319,38 +293,6 @@ def _interior_momentum(f: np.ndarray, imb: IMBCoupling) -> float:
     nodes = imb.cov_node[:imb.n_cov]
     flat = f.reshape(f.shape[0], -1)[:, nodes]
     return float(imb.cov_bsum[:imb.n_cov] @ (_CX @ flat))
-
-
-def fit_sinusoid_drift(t: np.ndarray, x: np.ndarray,
-                       omega: float) -> tuple[float, float, float, float]:
-    """Least-squares fit ``x = A sin(omega t) + B cos(omega t) + c0 + c1 t``.
-
-    Parameters
-    ----------
-    t, x : arrays (n,), times (steps) and displacements, n >= 5.
-    omega : angular frequency (rad per unit of ``t``), > 0.
-
-    Returns
-    -------
-    (amplitude ``hypot(A, B)``, lag ``psi`` with ``x ~ |X| sin(omega t - psi)`` in
-    (-pi, pi], drift ``c1``, rms residual / amplitude).
-    """
-    t = np.asarray(t, dtype=np.float64)
-    x = np.asarray(x, dtype=np.float64)
-    if t.ndim != 1 or t.shape != x.shape or t.size < 5:
-        raise ValueError(f"t and x must be 1-D arrays of equal length >= 5; got {t.shape}, "
-                         f"{x.shape}")
-    _number("omega", omega, gt=0.0)
-    tc = t - t.mean()
-    basis = np.stack([np.sin(omega * t), np.cos(omega * t), np.ones_like(t), tc], axis=1)
-    coef, *_ = np.linalg.lstsq(basis, x, rcond=None)
-    a, b, _c0, c1 = coef
-    amp = float(math.hypot(a, b))
-    # A sin + B cos = amp sin(omega t + atan2(B, A)) -> psi = -atan2(B, A)
-    psi = float(-math.atan2(b, a))
-    resid = x - basis @ coef
-    rms = float(np.sqrt(np.mean(resid * resid)))
-    return amp, psi, float(c1), rms / amp if amp > 0 else math.inf
 
 
 def run_oscillating_sphere(case: OscillatingSphereCase) -> OscillatingSphereResult:

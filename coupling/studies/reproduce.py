@@ -65,6 +65,8 @@ from typing import Any
 
 import numpy as np
 
+from coupling.signals import fit_sinusoid_drift
+
 __all__ = [
     "PAPER_FORCE_10PCT_N",
     "SCALES",
@@ -186,8 +188,6 @@ def fit_oscillation(time_s: np.ndarray, signal: np.ndarray, frequency_hz: float,
     amplitude, residual_rel
         ``hypot(A, B)`` (units of ``signal``) and the rms residual over that amplitude.
     """
-    from coupling.checks.oscillating import fit_sinusoid_drift
-
     t = np.asarray(time_s, dtype=float)
     s = np.asarray(signal, dtype=float)
     if t.ndim != 1 or t.shape != s.shape or t.size < 5:

@@ -27,11 +27,8 @@ import math
 import numpy as np
 import pytest
 
-from coupling.checks.oscillating import (
-    OscillatingSphereCase,
-    fit_sinusoid_drift,
-    run_oscillating_sphere,
-)
+from coupling.checks.oscillating import OscillatingSphereCase, run_oscillating_sphere
+from coupling.signals import fit_sinusoid_drift
 from lbm.analytic import oscillating_sphere_response
 
 _BASE = {"box_over_radius": 6.0, "cycles": 6.0, "fit_cycles": 3.0}
