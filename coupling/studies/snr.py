@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from coupling.studies.parameters import SHALE
+from lbm.arguments import choice, real, real_array
 
 __all__ = [
     "DETECTION_THRESHOLD_DB",
@@ -91,6 +92,17 @@ def _row(values: tuple[float, float, float]) -> dict[float, float]:
     return dict(zip((25.0, 50.0, 75.0), values, strict=True))
 
 
+_TABLE_MEASURES = ("average_pressure_pa", "trimmed_pressure_pa", "impulse_per_area_pa_s")
+
+
+def _table(*rows: tuple[tuple[float, float, float], tuple[float, float, float]],
+           ) -> dict[str, dict[str, dict[float, float]]]:
+    """``{measure: {"upper": {f: v}, "lower": {f: v}}}`` from one ``(upper, lower)`` pair of
+    values at 25/50/75 Hz per measure of :data:`_TABLE_MEASURES`, in that order."""
+    return {m: {"upper": _row(upper), "lower": _row(lower)}
+            for m, (upper, lower) in zip(_TABLE_MEASURES, rows, strict=True)}
+
+
 #: Tables 1-3 of the paper (Sec. 4.2), all at |E0| = 1e10 N/C, q = 1e-15 C, f = 25/50/75 Hz.
 #:
 #: ``PAPER_TABLES[svf][measure][wall][frequency_hz]`` for ``svf`` in (0.10, 0.35);
@@ -107,73 +119,21 @@ def _row(values: tuple[float, float, float]) -> dict[float, float]:
 #: digit; the ratios of the Table 1-2 impulses are 3.91 (upper 25 Hz) and 6.07 / 6.37 / 5.77
 #: (lower), so the impulse rows of Table 3 look like a typesetting copy and are kept as printed.
 PAPER_TABLES: Mapping[Any, Any] = _freeze({
-    0.10: {
-        "average_pressure_pa": {"upper": _row((0.108, 0.001, 0.0)),
-                                "lower": _row((-0.677, -0.763, -0.977))},
-        "trimmed_pressure_pa": {"upper": _row((0.427, 0.029, 0.0)),
-                                "lower": _row((-1.477, -1.268, -1.231))},
-        "impulse_per_area_pa_s": {"upper": _row((0.022, 0.0, 0.0)),
-                                  "lower": _row((-0.136, -0.076, -0.065))},
-    },
-    0.35: {
-        "average_pressure_pa": {"upper": _row((0.427, 0.080, 0.0)),
-                                "lower": _row((-4.122, -4.838, -5.614))},
-        "trimmed_pressure_pa": {"upper": _row((1.173, 0.268, 0.0)),
-                                "lower": _row((-5.725, -5.079, -5.685))},
-        "impulse_per_area_pa_s": {"upper": _row((0.086, 0.008, 0.0)),
-                                  "lower": _row((-0.825, -0.484, -0.375))},
-    },
-    "scaling_35_over_10": {
-        "average_pressure_pa": {"upper": _row((3.97, 54.1, 0.0)),
-                                "lower": _row((6.09, 6.34, 5.74))},
-        "trimmed_pressure_pa": {"upper": _row((2.75, 9.63, 0.0)),
-                                "lower": _row((3.88, 4.00, 4.62))},
-        "impulse_per_area_pa_s": {"upper": _row((3.97, 54.1, 0.0)),
-                                  "lower": _row((6.09, 6.34, 5.74))},
-    },
+    # per measure (average pressure, trimmed pressure, impulse): (upper wall, lower wall),
+    # each at (25, 50, 75) Hz
+    0.10: _table(((0.108, 0.001, 0.0), (-0.677, -0.763, -0.977)),
+                 ((0.427, 0.029, 0.0), (-1.477, -1.268, -1.231)),
+                 ((0.022, 0.0, 0.0), (-0.136, -0.076, -0.065))),
+    0.35: _table(((0.427, 0.080, 0.0), (-4.122, -4.838, -5.614)),
+                 ((1.173, 0.268, 0.0), (-5.725, -5.079, -5.685)),
+                 ((0.086, 0.008, 0.0), (-0.825, -0.484, -0.375))),
+    "scaling_35_over_10": _table(((3.97, 54.1, 0.0), (6.09, 6.34, 5.74)),
+                                 ((2.75, 9.63, 0.0), (3.88, 4.00, 4.62)),
+                                 ((3.97, 54.1, 0.0), (6.09, 6.34, 5.74))),
     "field_amplitude_n_c": 1.0e10,
     "charge_c": 1.0e-15,
     "frequencies_hz": (25.0, 50.0, 75.0),
 })
-
-
-# --- input checks ---------------------------------------------------------------------------
-
-
-def _real(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
-    out = float(value)
-    if not math.isfinite(out):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return out
-
-
-def _positive(name: str, value: object) -> float:
-    out = _real(name, value)
-    if out <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    return out
-
-
-def _nonnegative(name: str, value: object) -> float:
-    out = _real(name, value)
-    if out < 0.0:
-        raise ValueError(f"{name} must be >= 0, got {value!r}")
-    return out
-
-
-def _positive_array(name: str, value: object) -> np.ndarray:
-    arr = np.asarray(value, dtype=float)
-    if arr.size == 0 or not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
-        raise ValueError(f"{name} must be non-empty, finite and > 0, got {value!r}")
-    return arr
-
-
-def _convention_factor(convention: str) -> float:
-    if convention not in _CONVENTIONS:
-        raise ValueError(f"convention must be one of {sorted(_CONVENTIONS)}, got {convention!r}")
-    return _CONVENTIONS[convention]
 
 
 # --- Eqs. 25-28 -------------------------------------------------------------------------------
@@ -192,10 +152,10 @@ def velocity_from_pressure(
     youngs_modulus_pa : Young's modulus E of the wall rock [Pa].
     cube_length_m : edge L of the strained cube, 1 m in the paper.
     """
-    p = abs(_real("peak_pressure_pa", peak_pressure_pa))
-    omega = 2.0 * math.pi * _positive("frequency_hz", frequency_hz)
-    strain = p / _positive("youngs_modulus_pa", youngs_modulus_pa)
-    return omega * strain * _positive("cube_length_m", cube_length_m)
+    p = abs(real("peak_pressure_pa", peak_pressure_pa))
+    omega = 2.0 * math.pi * real("frequency_hz", frequency_hz, gt=0)
+    strain = p / real("youngs_modulus_pa", youngs_modulus_pa, gt=0)
+    return omega * strain * real("cube_length_m", cube_length_m, gt=0)
 
 
 def velocity_from_impulse(
@@ -212,9 +172,9 @@ def velocity_from_impulse(
     column_length_m : length L of the unit-section column accelerated, 1 m (the unit cube of
         Eq. 26); the distance to the geophone is the other reading of Sec. 4.2.
     """
-    impulse = abs(_real("impulse_per_cycle_pa_s", impulse_per_cycle_pa_s))
-    mass_per_area = _positive("density_kg_m3", density_kg_m3) * _positive("column_length_m",
-                                                                         column_length_m)
+    impulse = abs(real("impulse_per_cycle_pa_s", impulse_per_cycle_pa_s))
+    mass_per_area = (real("density_kg_m3", density_kg_m3, gt=0)
+                     * real("column_length_m", column_length_m, gt=0))
     return impulse / mass_per_area
 
 
@@ -240,11 +200,11 @@ def attenuate(
     numpy.ndarray
         w2, shape of ``distance_m``.
     """
-    w1 = _nonnegative("amplitude", amplitude)
-    r2 = _positive_array("distance_m", distance_m)
-    r1 = _positive("reference_distance_m", reference_distance_m)
-    n = _nonnegative("exponent", exponent)
-    alpha = _nonnegative("alpha_per_m", alpha_per_m)
+    w1 = real("amplitude", amplitude, ge=0)
+    r2 = real_array("distance_m", distance_m, positive=True, nonempty=True)
+    r1 = real("reference_distance_m", reference_distance_m, gt=0)
+    n = real("exponent", exponent, ge=0)
+    alpha = real("alpha_per_m", alpha_per_m, ge=0)
     return w1 * (r1 / r2) ** n * np.exp(-alpha * (r2 - r1))
 
 
@@ -264,10 +224,10 @@ def snr_db(
     reference_v : the 0 dB level [V].
     convention : "paper" (10 log10) or "amplitude" (20 log10).
     """
-    factor = _convention_factor(convention)
-    signal = _positive_array("signal_v", signal_v)
-    ref = _positive("reference_v", reference_v)
-    return factor * np.log10(signal / ref) - _real("noise_db", noise_db)
+    factor = _CONVENTIONS[choice("convention", convention, sorted(_CONVENTIONS))]
+    signal = real_array("signal_v", signal_v, positive=True, nonempty=True)
+    ref = real("reference_v", reference_v, gt=0)
+    return factor * np.log10(signal / ref) - real("noise_db", noise_db)
 
 
 def snr_table(
@@ -299,11 +259,11 @@ def snr_table(
         One per distance with keys ``distance_m``, ``velocity_m_s``, ``signal_v``, ``snr_db``
         and ``detectable`` (``snr_db >= threshold_db``).
     """
-    v1 = _positive("source_velocity_m_s", source_velocity_m_s)
-    sens = _positive("sensitivity_v_per_m_s", sensitivity_v_per_m_s)
-    thr = _real("threshold_db", threshold_db)
-    _convention_factor(convention)
-    r2 = _positive_array("distances_m", distances_m)
+    v1 = real("source_velocity_m_s", source_velocity_m_s, gt=0)
+    sens = real("sensitivity_v_per_m_s", sensitivity_v_per_m_s, gt=0)
+    thr = real("threshold_db", threshold_db)
+    choice("convention", convention, sorted(_CONVENTIONS))
+    r2 = real_array("distances_m", distances_m, positive=True, nonempty=True)
     if r2.ndim != 1:
         raise ValueError(f"distances_m must be one-dimensional, got shape {r2.shape}")
     velocity = attenuate(v1, r2, reference_distance_m, exponent, alpha_per_m)
@@ -356,18 +316,16 @@ def wall_trace_measures(
         (trapezoidal integral of F/A over the trace), ``cycles`` (duration times frequency) and
         ``impulse_per_cycle_pa_s`` (impulse per area divided by ``cycles``).
     """
-    t = np.asarray(time_s, dtype=float)
-    f = np.asarray(force_n, dtype=float)
+    t = real_array("time_s", time_s)
+    f = real_array("force_n", force_n)
     if t.ndim != 1 or t.size < 2:
         raise ValueError(f"time_s must be one-dimensional with >= 2 samples, got shape {t.shape}")
     if f.shape != t.shape:
         raise ValueError(f"force_n must have the shape of time_s {t.shape}, got {f.shape}")
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(f))):
-        raise ValueError("time_s and force_n must be finite")
     if np.any(np.diff(t) <= 0.0):
         raise ValueError("time_s must be strictly increasing")
-    area = _positive("wall_area_m2", wall_area_m2)
-    freq = _positive("frequency_hz", frequency_hz)
+    area = real("wall_area_m2", wall_area_m2, gt=0)
+    freq = real("frequency_hz", frequency_hz, gt=0)
     p = f / area
     duration = float(t[-1] - t[0])
     impulse = float(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(t)))
@@ -424,17 +382,13 @@ def paper_snr(
     """
     if svf not in (0.10, 0.35):
         raise ValueError(f"svf must be 0.10 or 0.35 (the paper's packs), got {svf!r}")
-    if method not in _METHODS:
-        raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
-    if wall not in _WALLS:
-        raise ValueError(f"wall must be one of {_WALLS}, got {wall!r}")
-    if pressure_measure not in _PRESSURE_MEASURES:
-        raise ValueError(f"pressure_measure must be one of {_PRESSURE_MEASURES}, "
-                         f"got {pressure_measure!r}")
+    choice("method", method, _METHODS)
+    choice("wall", wall, _WALLS)
+    choice("pressure_measure", pressure_measure, _PRESSURE_MEASURES)
     if frequency_hz not in PAPER_TABLES["frequencies_hz"]:
         raise ValueError(f"frequency_hz must be one of {PAPER_TABLES['frequencies_hz']}, "
                          f"got {frequency_hz!r}")
-    cycles = _positive("trial_cycles", trial_cycles)
+    cycles = real("trial_cycles", trial_cycles, gt=0)
     measure = pressure_measure if method == "pressure" else "impulse_per_area_pa_s"
     value = PAPER_TABLES[svf][measure][wall][float(frequency_hz)]
     if value == 0.0:
@@ -474,7 +428,7 @@ def plot_snr(
         if not table or any("distance_m" not in r or "snr_db" not in r for r in table):
             raise ValueError(f"results[{label!r}] must be a non-empty table with 'distance_m' "
                              "and 'snr_db' in every row")
-    thr = _real("threshold_db", threshold_db)
+    thr = real("threshold_db", threshold_db)
     out = Path(path)
     import matplotlib
 
