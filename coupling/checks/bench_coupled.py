@@ -56,6 +56,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from lbm.arguments import integer
+
 #: Targets of issue 7 for the fracture scene at 35 %.
 ORCHESTRATION_TARGET = 0.05
 COUPLED_OVER_LBM_TARGET = 2.5
@@ -412,9 +414,7 @@ def run_bench(scenes: list[str], steps: int, repeats: int) -> dict[str, Any]:
 
 def _check_args(args: argparse.Namespace) -> list[str]:
     for name in ("steps", "repeats"):
-        value = getattr(args, name)
-        if value < 1:
-            raise ValueError(f"--{name} must be >= 1, got {value}")
+        integer(f"--{name}", getattr(args, name), ge=1)
     scenes = [s.strip() for s in args.scenes.split(",") if s.strip()]
     unknown = [s for s in scenes if s not in SCENES]
     if unknown or not scenes:

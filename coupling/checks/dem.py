@@ -29,6 +29,7 @@ import numpy as np
 from coupling.checks.lammps import ImpactMetrics, child_environment, contact_metrics
 from coupling.deck_check import DEFAULT_BINARY, format_variables
 from coupling.liggghts import BOX_WALLS, Liggghts
+from lbm.arguments import choice, real
 from liggghts_inputs import DECK_DIR
 
 INPUTS = DECK_DIR
@@ -109,8 +110,7 @@ def johnson_contact_time_s(m_eff_kg: float, r_eff_m: float, e_eff_pa: float,
     """
     for name, value in (("m_eff_kg", m_eff_kg), ("r_eff_m", r_eff_m),
                         ("e_eff_pa", e_eff_pa), ("speed_m_s", speed_m_s)):
-        if not (math.isfinite(value) and value > 0.0):
-            raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+        real(name, value, gt=0)
     return constant * (m_eff_kg ** 2 / (r_eff_m * e_eff_pa ** 2 * speed_m_s)) ** 0.2
 
 
@@ -177,10 +177,8 @@ def liggghts_impact(kind: str, restitution: float, nsteps: int = IMPACT_STEPS
     restitution : float
         Coefficient of restitution of the material, in (0, 1].
     """
-    if kind not in ("wall", "pair"):
-        raise ValueError(f"kind must be 'wall' or 'pair', got {kind!r}")
-    if not (0.0 < restitution <= 1.0):
-        raise ValueError(f"restitution must be in (0, 1], got {restitution!r}")
+    choice("kind", kind, ("wall", "pair"))
+    real("restitution", restitution, gt=0, le=1)
     speed = WALL_SPEED_M_S if kind == "wall" else PAIR_SPEED_M_S
     variables = {**IMPACT, "restitution": float(restitution), "speed_m_s": speed}
     radius = 0.5 * IMPACT["particle_diameter_m"]

@@ -66,6 +66,7 @@ from typing import Any
 import numpy as np
 
 from coupling.signals import fit_sinusoid_drift
+from lbm.arguments import choice, real
 
 __all__ = [
     "PAPER_FORCE_10PCT_N",
@@ -161,13 +162,8 @@ class Physical:
         for name in ("particle_diameter_m", "particle_density_kg_m3", "fluid_density_kg_m3",
                      "viscosity_pa_s"):
             v = getattr(self, name)
-            if v is None:
-                continue
-            if isinstance(v, bool) or not isinstance(v, int | float):
-                raise TypeError(f"Physical.{name} must be a number or None, got "
-                                f"{type(v).__name__}")
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"Physical.{name} must be finite and > 0, got {v!r}")
+            if v is not None:
+                real(f"Physical.{name}", v, gt=0)
 
 
 # --------------------------------------------------------------------------- analysis
@@ -193,8 +189,7 @@ def fit_oscillation(time_s: np.ndarray, signal: np.ndarray, frequency_hz: float,
     if t.ndim != 1 or t.shape != s.shape or t.size < 5:
         raise ValueError(f"time_s and signal must be 1-D of one length >= 5, got {t.shape} "
                          f"and {s.shape}")
-    if not frequency_hz > 0:
-        raise ValueError(f"frequency_hz must be > 0, got {frequency_hz!r}")
+    real("frequency_hz", frequency_hz, gt=0)
     amp, _psi, _drift, resid_rel = fit_sinusoid_drift(t, s, 2.0 * math.pi * frequency_hz)
     return amp, resid_rel
 
@@ -1156,9 +1151,7 @@ def run_studies(studies: Sequence[str], out_dir: str | os.PathLike[str], *,
     if bad or not studies:
         raise ValueError(f"studies must be a non-empty list of {STUDIES}, got {list(studies)}")
     if scale_spec is None:
-        if scale not in SCALES:
-            raise ValueError(f"scale must be one of {tuple(SCALES)}, got {scale!r}")
-        spec = SCALES[scale]
+        spec = SCALES[choice("scale", scale, tuple(SCALES))]
     elif isinstance(scale_spec, ScaleSpec):
         spec = scale_spec
     else:

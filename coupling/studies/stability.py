@@ -45,6 +45,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from lbm.arguments import integer
+
 #: Default lattice Mach limit (scene default) and the study's bypass value.
 MACH_LIMIT = 0.1
 BYPASS_MACH_LIMIT = 1.0
@@ -382,13 +384,12 @@ def run_study(out: Path, scale_name: str, workers: int = 1) -> list[Point]:
 
 
 def main(args: argparse.Namespace) -> int:
-    if args.scale not in SCALES:
-        print(f"emlbdem study stability: --scale must be one of {', '.join(SCALES)}, got "
-              f"{args.scale!r}", file=sys.stderr)
-        return 2
-    if args.workers < 1:
-        print(f"emlbdem study stability: --workers must be >= 1, got {args.workers}",
-              file=sys.stderr)
+    try:
+        if args.scale not in SCALES:
+            raise ValueError(f"--scale must be one of {', '.join(SCALES)}, got {args.scale!r}")
+        integer("--workers", args.workers, ge=1)
+    except (TypeError, ValueError) as exc:
+        print(f"emlbdem study stability: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out)
     points = run_study(out, args.scale, args.workers)

@@ -50,6 +50,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from lbm.arguments import integer, real
+
 __all__ = [
     "STATUSES",
     "SweepPoint",
@@ -192,8 +194,8 @@ def run_point(point: SweepPoint, *, timeout_s: float | None = None,
     """
     if not isinstance(point, SweepPoint):
         raise TypeError(f"point must be a SweepPoint, got {type(point).__name__}")
-    if timeout_s is not None and (isinstance(timeout_s, bool) or not timeout_s > 0):
-        raise ValueError(f"timeout_s must be > 0 or None, got {timeout_s!r}")
+    if timeout_s is not None:
+        real("timeout_s", timeout_s, gt=0, allow_inf=True)
     from lbm.threadlayer import child_environment
 
     env = child_environment(concurrent_runs)  # raises for a bad concurrent_runs
@@ -388,8 +390,7 @@ def run_sweep(points: Sequence[SweepPoint], out_dir: str | os.PathLike[str], *,
             ("tcp://", "tls://", "inproc://", "ucx://"))):
         raise ValueError(f"scheduler must be an address like 'tcp://host:8786', got "
                          f"{scheduler!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+    integer("workers", workers, ge=1)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
 

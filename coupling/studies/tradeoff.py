@@ -54,6 +54,8 @@ from typing import Any
 
 import numpy as np
 
+from lbm.arguments import choice, integer
+
 #: Accuracy targets (relative error) of the recommendations.
 TARGETS: tuple[float, ...] = (0.02, 0.05, 0.10)
 #: The problems, in output order.
@@ -158,8 +160,8 @@ def median_step_seconds(shape: tuple[int, int, int], radius: float, tau: float,
     from lbm.equilibrium import equilibrium
     from lbm.imb import IMBCoupling
 
-    if repeats < 1 or block < 1:
-        raise ValueError(f"repeats and block must be >= 1; got {repeats}, {block}")
+    integer("repeats", repeats, ge=1)
+    integer("block", block, ge=1)
     cp = IMBCoupling(shape, tau, **imb_options)
     centre = np.array([[0.5 * n for n in shape[::-1]]], dtype=float)
     zeros = np.zeros((1, 3))
@@ -449,8 +451,7 @@ def run_study(scale: str, out_dir: str | Path, *, problems: tuple[str, ...] = PR
     problems : a subset of :data:`PROBLEMS`.
     log : progress messages (default: stderr).
     """
-    if not isinstance(scale, str) or scale not in SCALES:
-        raise ValueError(f"scale must be one of {list(SCALES)}; got {scale!r}")
+    choice("scale", scale, tuple(SCALES))
     bad = [p for p in problems if p not in PROBLEMS]
     if bad or not problems:
         raise ValueError(f"problems must be a non-empty subset of {list(PROBLEMS)}; "
