@@ -34,7 +34,7 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
                        "cost of the IMB coupling against the plain LBM step (JSON)"),
     ("bench", "coupled"): ("coupling.checks.bench_coupled",
                            "per-part cost of coupled scenes (JSON)"),
-    ("reproduce",): ("coupling.studies.reproduce",
+    ("reproduce",): ("coupling.studies.reproduce.report",
                      "reproduce the studies of Leonardi et al. (2016)"),
     ("study", "tradeoff"): ("coupling.studies.tradeoff", "speed against accuracy"),
     ("study", "stability"): ("coupling.studies.stability", "stability map at the extremes"),

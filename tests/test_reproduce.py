@@ -20,6 +20,7 @@ from coupling.studies.reproduce import (
     fracture_points,
     oscillation_points,
     run_studies,
+    sections,
 )
 from lbm.analytic import oscillating_sphere_response
 
@@ -129,7 +130,7 @@ def test_tiny_report(tmp_path, monkeypatch):
     spec = dataclasses.replace(SCALES["ci"], name="test", fields_n_c=(1e9,),
                                frequencies_hz=(50.0, 100.0))
     assert isinstance(spec, ScaleSpec)
-    monkeypatch.setattr(reproduce, "fracture_availability",
+    monkeypatch.setattr(sections, "fracture_availability",
                         lambda: (False, "forced off in this test"))
     report = run_studies(["single", "fracture", "snr"], tmp_path, scale_spec=spec,
                          workers=2, progress=False)

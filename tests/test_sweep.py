@@ -20,7 +20,7 @@ from coupling.studies.sweep import (
     write_sweep_csv,
 )
 
-ANALYSIS = "coupling.studies.reproduce:oscillation_measures"
+ANALYSIS = "coupling.studies.reproduce.measures:oscillation_measures"
 
 
 def _tiny_scene(charge_c: float, field_n_c: float) -> dict:

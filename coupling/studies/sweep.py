@@ -115,8 +115,9 @@ class SweepPoint:
 #: point computes, not where its code lives, so it names the analysis by this registered name
 #: and stays the same when the implementing module moves (cached records keep resuming).
 ANALYSIS_HASH_NAMES: dict[str, str] = {
-    "coupling.studies.reproduce:oscillation_measures": "coupling.reproduce:oscillation_measures",
-    "coupling.studies.reproduce:wall_measures": "coupling.reproduce:wall_measures",
+    "coupling.studies.reproduce.measures:oscillation_measures":
+        "coupling.reproduce:oscillation_measures",
+    "coupling.studies.reproduce.measures:wall_measures": "coupling.reproduce:wall_measures",
 }
 
 
