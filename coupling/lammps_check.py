@@ -1,4 +1,4 @@
-"""``python -m coupling.lammps_check``: the LAMMPS cross-check, kept at this short name.
+"""``python -m coupling.lammps_check``: a short name for the LAMMPS cross-check.
 
 The implementation is :mod:`coupling.checks.lammps`; this module only forwards to it.
 """

@@ -1,4 +1,4 @@
-"""``python -m coupling.sweep``: the sweep's per-point subprocess, kept at this short name.
+"""``python -m coupling.sweep``: a short name for the sweep's per-point subprocess.
 
 The implementation is :mod:`coupling.studies.sweep`; this module only forwards to it.
 """

@@ -149,8 +149,9 @@ def test_bad_input_raises_before_work(tmp_path):
 def test_reproduce_point_hashes_are_those_of_cached_records():
     """Every reproduce sweep point hashes as the records already on disk do, so they resume.
 
-    The reference hashes were written by the code before its studies moved into
-    ``coupling.studies`` (see ``tests/regression/sweep_point_hashes.json``).
+    The reference hashes (``tests/regression/sweep_point_hashes.json``, with the commit that
+    generated them) are those stored in the cached records; moving the code that builds the
+    points must leave each one as it is.
     """
     import importlib.util
     import json

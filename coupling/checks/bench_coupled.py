@@ -13,15 +13,15 @@ orchestration that is the rest of the loop) for
   coupled steps.  The packing is made once (``coupling.fracture_scene.
   packed_state_for_scene``) and every run loads it through ``packing.state_path``;
 * ``fracture_box_35`` (on request only): the same physics in a closed 1 x 1 x 0.6 mm box
-  with 401 spheres on a cubic arrangement, the stand-in used before the driver ran the slot;
+  with 401 spheres on a cubic arrangement, a closed-box stand-in for the slot;
 
 and the saving from switching parts off: Coulomb off (``coulomb.enabled = false``), EM
 off (no field, no Coulomb), and wall-force sampling off (measured on the run's own
 LIGGGHTS instance, ``Liggghts.run(walls="off")`` against ``"mean"``, because scenes have
 no switch for it).
 
-For every scene it reports, measured in the same process, the two targets of issue 7 (stated
-for ``fracture_35``): the Python orchestration share of the wall time (target <= 5 %) and the
+For every scene it reports, measured in the same process, the two performance targets set for
+``fracture_35``: the Python orchestration share of the wall time (target <= 5 %) and the
 coupled step relative to the plain LBM step of the same lattice (:class:`lbm.solver.LBMSolver`,
 same shape, periodicity, solid voxel mask of the rock, body force, dtype and tau; target
 <= 2.5x).  The plain step is timed (``max(--steps, 50)`` steps) right before and right
@@ -58,7 +58,8 @@ from typing import Any
 
 from lbm.arguments import integer
 
-#: Targets of issue 7 for the fracture scene at 35 %.
+#: Performance targets of the fracture scene at 35 %: orchestration share of the wall time,
+#: and the coupled step over the plain LBM step.
 ORCHESTRATION_TARGET = 0.05
 COUPLED_OVER_LBM_TARGET = 2.5
 #: Fewest plain LBM steps timed on each side of a repeat (~0.1 s at the fracture lattice;
@@ -140,7 +141,7 @@ def fracture_35_scene_dict() -> dict[str, Any]:
 
 SCENES = {"default": default_scene_dict, "fracture_35": fracture_35_scene_dict,
           "fracture_box_35": fracture_box_scene_dict}
-#: Scenes whose targets the result lists (issue 7 states them for the fracture scene at 35 %).
+#: Scenes whose targets the result lists (the targets are set for the fracture scene at 35 %).
 TARGET_SCENES = ("fracture_35", "fracture_box_35")
 
 

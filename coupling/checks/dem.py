@@ -6,8 +6,8 @@ computed by the run.  The tests (``tests/test_liggghts_engine.py``,
 ``tests/validation/test_dem_contacts.py``) call the same functions, so the command and
 the test suite share one code path.
 
-References: Johnson, *Contact Mechanics* (1985) s11.4 (``shared/reference/validation.md``
-s3): an elastic Hertz impact at approach speed v lasts
+References: Johnson, *Contact Mechanics* (1985), Sec. 11.4: an elastic Hertz impact at
+approach speed v lasts
 t_c = 2.868 (m*^2 / (R* E*^2 v))^(1/5), with m* = m1 m2/(m1 + m2),
 R* = R1 R2/(R1 + R2), 1/E* = sum (1 - nu_i^2)/E_i (wall: m* = m1, R* = R1).
 """
@@ -39,7 +39,7 @@ PAIR_DECK = INPUTS / "impact_pair.in"
 MESH_DECK = INPUTS / "mesh_plates.in"
 DUMP_DRIVER = INPUTS / "dump_run.in"
 
-#: Johnson's constant as published: 2.943 (15/16)^(2/5) = 2.868 (validation.md s3).
+#: Johnson's constant as published: 2.943 (15/16)^(2/5) = 2.868 (Johnson 1985, Sec. 11.4).
 JOHNSON_CONSTANT = 2.868
 #: The same constant unrounded: t_c = 2 I (15/16)^(2/5) (m*^2/(R* E*^2 v))^(1/5) with
 #: I = int_0^1 (1 - x^(5/2))^(-1/2) dx = (2/5) B(2/5, 1/2) = 1.47164; 2.8682657.
@@ -67,7 +67,8 @@ IMPACT_STEPS = 4500  # gap (500 steps) + contact (<= 3100) + free flight after
 TOL_IMPULSE = 1e-10
 #: Johnson's t_c holds for a purely elastic Hertz impact; run with e = 1 (no damping),
 #: the remaining differences are the published constant's rounding (2.868 vs 2.86827,
-#: 9.3e-5) and the time step: 1 % is the brief's acceptance level, far above both.
+#: 9.3e-5) and the time step: 1 % is the accuracy the DEM validation requires, far above
+#: both.
 TOL_CONTACT_TIME = 0.01
 #: Against the unrounded constant only the time-step error is left: velocity Verlet
 #: with ~3000 steps per contact and interpolated contact instants gives ~1e-7 (O(dt^2)
@@ -77,10 +78,12 @@ TOL_CONTACT_TIME_EXACT = 1e-5
 #: (Tsuji et al. 1992); the calibration is approximate (e = 0.8001 measured): 1 %.
 TOL_RESTITUTION = 0.01
 #: Same model, same integrator, same time step in LAMMPS: only floating-point
-#: ordering differs (agreement to ~12 digits measured); 1e-6 (brief) is generous.
+#: ordering differs (agreement to ~12 digits measured); 1e-6, the agreement the DEM
+#: validation requires, is generous.
 TOL_LAMMPS = 1e-6
 #: A settled sphere's chunk-mean wall force differs from m g by m dv/T (residual
-#: oscillation decayed by ~exp(-25)) plus rounding of the sums (~1e-14): 1e-6 (brief).
+#: oscillation decayed by ~exp(-25)) plus rounding of the sums (~1e-14): 1e-6, the accuracy
+#: the DEM validation requires.
 TOL_WALL_LOAD = 1e-6
 #: Restitution used for the damped impacts.
 RESTITUTION = 0.8
@@ -104,7 +107,7 @@ def effective_modulus_pa(e1_pa: float, nu1: float, e2_pa: float, nu2: float) -> 
 
 def johnson_contact_time_s(m_eff_kg: float, r_eff_m: float, e_eff_pa: float,
                            speed_m_s: float, constant: float = JOHNSON_CONSTANT) -> float:
-    """Hertz contact duration t_c = 2.868 (m*^2/(R* E*^2 v))^(1/5), s (validation.md s3).
+    """Hertz contact duration t_c = 2.868 (m*^2/(R* E*^2 v))^(1/5), s (Johnson 1985, Sec. 11.4).
 
     ``constant`` replaces 2.868 (e.g. :data:`HERTZ_CONSTANT_EXACT`).
     """

@@ -1,6 +1,6 @@
 """Point-charge validations of the electromagnetic forces (``emlbdem validate em``).
 
-Three textbook cases (``shared/reference/validation.md`` Sec. 5; the seed paper's Sec. 3
+Three textbook cases (their formulas in :mod:`lbm.analytic`; the seed paper's Sec. 3
 validation), DEM-only (no fluid, no contact), the motion integrated by the product's DEM
 engine (LIGGGHTS, velocity Verlet) with the forces of :class:`coupling.em.ElectromagneticForces`
 re-evaluated from the state at the start of every chunk of ``chunk_steps`` DEM steps:
@@ -42,14 +42,14 @@ import numpy as np
 from coupling.em import COULOMB_CONSTANT_N_M2_C2, ElectromagneticForces, UniformField
 from lbm import analytic
 
-#: Particle of the validations: radius [m] and density [kg/m^3] (quartz sand, as in the brief).
+#: Particle of the validations: radius [m] and density [kg/m^3] (a quartz-sand grain).
 RADIUS_M = 1.0e-4
 DENSITY_KG_M3 = 2650.0
 #: Side of the closed DEM box [m]; every trajectory stays > 2 mm clear of its walls.
 BOX_SIZE_M = 0.01
-#: Required accuracy of every case (the brief asks for 0.5 %); the estimated discretisation
-#: errors (module docstring: <= 1e-3 for the gyration radius, <= 2e-4 elsewhere) are 5-25x
-#: smaller, so a pass is not a matter of luck.
+#: Required accuracy of every case (the EM validation must agree to 0.5 %); the estimated
+#: discretisation errors (module docstring: <= 1e-3 for the gyration radius, <= 2e-4
+#: elsewhere) are 5-25x smaller, so a pass is not a matter of luck.
 TOLERANCE = 5.0e-3
 
 

@@ -69,8 +69,9 @@ The box's lowest sound mode ``2 pi c_s / L`` must lie well above ``omega``:
 :attr:`OscillatingSphereCase.acoustic_ratio` ``= omega L / (2 pi c_s)``.  Measured at
 a/dx = 4, ``L = 8 a``: +10 % error at tau = 1 (ratio 0.55); with ``interior = "sphere"``
 +13 % at tau = 1, +5 % at tau = 0.7 (ratio 0.22) and +18 % with ``L = 12 a`` at tau = 1
-(ratio 0.83): the error grows with the ratio, not with the box.  :meth:`OscillatingSphereCase.at_acoustic_ratio`
-chooses tau so the ratio is fixed (0.1 by default) whatever the resolution.
+(ratio 0.83): the error grows with the ratio, not with the box.
+:meth:`OscillatingSphereCase.at_acoustic_ratio` chooses tau so the ratio is fixed (0.1 by
+default) whatever the resolution.
 """
 
 from __future__ import annotations

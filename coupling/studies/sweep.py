@@ -8,9 +8,9 @@ run's ``results.h5`` into a few numbers.  :func:`run_sweep` runs them:
   (``processes=True``, ``threads_per_worker=1``), or on an existing scheduler
   (``scheduler="tcp://host:port"``), or serially in this process (``serial=True``);
 * every point runs in a **fresh Python subprocess** (``python -m coupling.studies.sweep``)
-  started by the worker, so a LIGGGHTS fatal error -- which calls ``exit()`` and cannot be caught
-  (``/work/shared/notes/liggghts-library.md``) -- ends only that subprocess and is recorded as
-  that point's failure; the worker and the sweep go on;
+  started by the worker, so a LIGGGHTS fatal error -- any LIGGGHTS ``ERROR`` calls ``exit(1)``
+  or ``MPI_Abort`` in the library, with no Python exception to catch -- ends only that
+  subprocess and is recorded as that point's failure; the worker and the sweep go on;
 * each finished point is written at once to ``OUT/points/<key>.json`` (atomic rename), so an
   interrupted sweep, started again with the same points, reuses the finished ones (matched by
   a hash of the point) and computes only the rest (and, by default, the ``failed`` ones);

@@ -3,12 +3,13 @@
 Problems (each with a known answer)
 -----------------------------------
 ``drag``
-    Stokes drag on a simple cubic array of spheres against Zick & Homsy (1982), Table 2
-    (:func:`coupling.checks.imb.drag_array_case`; ``/work/shared/reference/validation.md``
-    Sec. 1).  Error: ``|K / K_ref - 1|`` of the steady drag factor.
+    Stokes drag on a simple cubic array of spheres against Zick & Homsy (1982), J. Fluid
+    Mech. 115:13, Table 2 (:func:`coupling.checks.imb.drag_array_case`, which states how the
+    force and the velocity are normalised).  Error: ``|K / K_ref - 1|`` of the steady drag
+    factor.
 ``oscillating``
     A free sphere driven by ``F0 sin(omega t)`` in a periodic box against Landau &
-    Lifshitz (:mod:`coupling.checks.oscillating`; validation.md Sec. 2).  Error:
+    Lifshitz, *Fluid Mechanics*, Sec. 24, problem 5 (:mod:`coupling.checks.oscillating`).  Error:
     ``|X / X_ref - 1|`` of the steady displacement amplitude relative to the fluid's mean
     motion.
 

@@ -1,8 +1,9 @@
 """Point-charge validations of the EM forces, integrated by LIGGGHTS in-process (DEM only).
 
-References: shared/reference/validation.md Sec. 5 via lbm.analytic; the seed paper's
-Sec. 3 validation.  Each case returns its own tolerance (coupling.checks.em.TOLERANCE,
-0.5 %, the brief's requirement); the tests below also check the discretisation error
+References: the textbook formulas of lbm.analytic (Coulomb pair by energy conservation,
+gyration in uniform B, E x B drift); the seed paper's Sec. 3 validation.  Each case returns
+its own tolerance (coupling.checks.em.TOLERANCE, 0.5 %, the accuracy the EM validation
+requires); the tests below also check the discretisation error
 against its prediction, so a pass is not a loose tolerance hiding a wrong force.
 """
 
@@ -25,7 +26,7 @@ def cases():
 def test_every_case_passes_its_tolerance(cases):
     assert set(cases) == {"coulomb_pair", "gyration_frequency", "gyration_radius", "exb_drift"}
     for r in cases.values():
-        assert r["tolerance"] == 5e-3  # the brief's 0.5 %
+        assert r["tolerance"] == 5e-3  # 0.5 %: the accuracy the EM validation requires
         assert r["rel_error"] <= r["tolerance"], r
         assert r["pass"] is True
 

@@ -15,7 +15,7 @@ a/dx   tau     L      error     velocity lag / ref
 4      0.591   24     -4.3 %    1.149 / 1.195 rad
 =====  ======  =====  ========  =====================
 
-At fixed tau = 1 instead the error was +45 % (a = 3) and +13 % (a = 4): there the driving
+At fixed tau = 1 instead the error is +45 % (a = 3) and +13 % (a = 4) (measured): there the driving
 frequency came close to the box's lowest sound mode (the lattice fluid is compressible),
 which is why the resolution study fixes the acoustic ratio.
 """
@@ -103,7 +103,8 @@ def test_amplitude_within_5_percent_and_trend():
     results = [run_oscillating_sphere(OscillatingSphereCase.at_acoustic_ratio(a, 0.1, **_BASE))
                for a in (3.0, 4.0)]
     for res in results:
-        # the issue's claim: within 5 % at an adequate resolution (measured -3.5 %, -4.3 %)
+        # the accuracy required of the coupling: within 5 % at an adequate resolution
+        # (measured -3.5 %, -4.3 %)
         assert abs(res.rel_error) < 0.05
     # trend: the lag error shrinks with resolution (0.055 -> 0.046 rad measured)
     lag_err = [abs(r.phase_lag - r.phase_ref) for r in results]

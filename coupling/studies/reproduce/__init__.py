@@ -13,10 +13,11 @@ numbers beside the paper's:
              amplitudes averaged over the particles.
 ``fracture`` Sec. 4, Figs. 5-6, Tables 1-3: the bundled fracture scenes at 10 % and 35 % solid
              fraction, E0 = 1e10 N/C, q = 1e-15 C, f = 25/50/75 Hz; wall measures by
-             :func:`coupling.studies.snr.wall_trace_measures`.  When the coupled fracture scene cannot
-             run (no bundled scene, or the driver refuses it) the report says NOT RUN and why.
-``snr``      Sec. 4.2, Fig. 7: geophone SNR (Eqs. 25-28, :mod:`coupling.studies.snr`) from our fracture
-             wall data, or -- labelled as such -- from the paper's Tables 1-2.
+             :func:`coupling.studies.snr.wall_trace_measures`.  When the coupled fracture
+             scene cannot run (no bundled scene, or the driver refuses it) the report says
+             NOT RUN and why.
+``snr``      Sec. 4.2, Fig. 7: geophone SNR (Eqs. 25-28, :mod:`coupling.studies.snr`) from our
+             fracture wall data, or -- labelled as such -- from the paper's Tables 1-2.
 
 Sweep points run through :func:`coupling.studies.sweep.run_sweep` (dask LocalCluster of worker
 processes, or ``--scheduler``), each in its own subprocess; finished points are kept in
@@ -33,15 +34,16 @@ Fracture runs at ``paper`` scale are the bundled ``fracture_10`` / ``fracture_35
 length (five cycles, dx = 12.5 um -> 80 x 80 x 46 nodes, dt = 2.5e-7 s, tau = 0.98, DEM
 modulus 1e9 Pa, 4 substeps: 800,000 / 400,000 / 266,667 LBM steps per 25 / 50 / 75 Hz run).  At
 ``ci`` scale they are shrunk, and only in these ways: one field cycle instead of five;
-dx = 50 um (20 x 20 x 13 nodes, 2 nodes per particle diameter instead of 8); dt = 1e-5 s (tau = 1.70, lattice Mach estimate 0.035); DEM modulus 1e7 Pa (Rayleigh time
-4.3 us; 15 substeps -> dt_DEM = 0.15 t_R).  Walls, packing (86 / 301 spheres of the bundled
+dx = 50 um (20 x 20 x 13 nodes, 2 nodes per particle diameter instead of 8); dt = 1e-5 s
+(tau = 1.70, lattice Mach estimate 0.035); DEM modulus 1e7 Pa (Rayleigh time 4.3 us;
+15 substeps -> dt_DEM = 0.15 t_R).  Walls, packing (86 / 301 spheres of the bundled
 scenes, packed once and shared by the points via ``packing.state_path``), fluid (the bundled
 gel, mu = 0.1 Pa s, which the bundled scenes need for the Mach pre-flight to pass), charge,
 field amplitude and body force are the bundled scenes'.
 
 The particle and fluid values the paper leaves unstated come from the bundled scenes, which
-use :mod:`coupling.studies.parameters` (quartz 2650 kg/m^3, slickwater/water 1000 kg/m^3 and 1 mPa s);
-:class:`Physical` overrides them.
+use :mod:`coupling.studies.parameters` (quartz 2650 kg/m^3, slickwater/water 1000 kg/m^3 and
+1 mPa s); :class:`Physical` overrides them.
 
 Modules, in the order a run goes through them:
 

@@ -65,7 +65,7 @@ class ScaleSpec:
     """Field frequencies of the fracture runs [Hz] (Tables 1-2: 25, 50, 75)."""
 
 
-#: The two scales (see the module docstring).
+#: The two scales (described in the :mod:`coupling.studies.reproduce` docstring).
 SCALES: Mapping[str, ScaleSpec] = {
     "ci": ScaleSpec("ci", fields_n_c=(1e6, 1e9, 1e12), frequencies_hz=(25.0, 50.0, 100.0),
                     dx_m=1.0e-4, dt_s=2.5e-4, dem_substeps=60, dem_youngs_modulus_pa=1.0e7,
