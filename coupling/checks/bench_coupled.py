@@ -360,15 +360,12 @@ def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, An
 def _machine() -> dict[str, Any]:
     info: dict[str, Any] = {"python": platform.python_version(), "cpus": os.cpu_count(),
                             "platform": platform.platform()}
-    try:
-        import numba
+    import numba
 
-        from lbm.simd import vector_width
+    from lbm.simd import vector_width
 
-        info["numba_threads"] = numba.get_num_threads()
-        info["vector_width_bits"] = vector_width()
-    except ImportError:  # pragma: no cover
-        pass
+    info["numba_threads"] = numba.get_num_threads()
+    info["vector_width_bits"] = vector_width()
     try:
         info["load_average_1min"] = os.getloadavg()[0]
     except OSError:  # pragma: no cover

@@ -264,10 +264,8 @@ def _child_main(argv: Sequence[str]) -> int:
 
 
 def _json_default(value: Any) -> Any:
-    try:
-        import numpy as np
-    except ImportError:  # pragma: no cover
-        return repr(value)
+    import numpy as np
+
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):

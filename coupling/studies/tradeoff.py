@@ -42,14 +42,13 @@ from __future__ import annotations
 
 import argparse
 import csv
-import inspect
 import json
 import math
 import statistics
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -107,7 +106,6 @@ class Scale:
     osc_force_intervals: tuple[int, ...]
     repeats: int = 5
     block: int = 10
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 #: The two scales.  ``ci`` fits in ~10 minutes on the shared 2-core machine.
@@ -211,7 +209,6 @@ def drag_rows(scale: Scale, log: Callable[[str], None]) -> list[dict[str, Any]]:
     """Rows of the drag problem (Zick & Homsy) for ``scale``."""
     from coupling.checks.imb import drag_array_case
 
-    params = inspect.signature(drag_array_case).parameters
     base = dict(scale.drag_baseline)
     phi = scale.drag_phi
     variants: list[tuple[str, object, dict[str, Any]]] = [("baseline", "baseline", {})]
@@ -241,25 +238,9 @@ def drag_rows(scale: Scale, log: Callable[[str], None]) -> list[dict[str, Any]]:
                          settings=json.dumps({"phi": phi, **kw, "tau": res["tau"],
                                               "a_over_dx_actual": res["a_over_dx"]}),
                          note=f"K={res['K']:.4f} K_ref={res['K_ref']}"))
-    if "solid_fraction" in params:
-        kw = {**base, "solid_fraction": "distance"}
-        log("drag solid_fraction=distance")
-        res = drag_array_case(phi, **kw)
-        n = int(res["L"])
-        step_s = median_step_seconds(
-            (n, n, n), float(res["a_over_dx"]), float(res["tau"]),
-            {"weighting": kw["weighting"], "operator": kw["operator"],
-             "solid_fraction": "distance"}, repeats=scale.repeats, block=scale.block,
-            moving=False)
-        rows.append(_row("drag", "solid_fraction", "distance", error=abs(res["rel_error"]),
-                         signed_error=res["rel_error"], cost_s=res["steps"] * step_s,
-                         steps=res["steps"], nodes=n**3, step_s=step_s,
-                         mlups=n**3 / step_s / 1e6, wall_s=res["seconds"],
-                         settings=json.dumps({"phi": phi, **kw})))
-    else:
-        rows.append(_row("drag", "solid_fraction", "distance",
-                         status="not supported: coupling.checks.imb.drag_array_case has no "
-                                "solid_fraction option (it always uses sub-cell sampling)"))
+    rows.append(_row("drag", "solid_fraction", "distance",
+                     status="not supported: coupling.checks.imb.drag_array_case has no "
+                            "solid_fraction option (it always uses sub-cell sampling)"))
     rows.append(_row("drag", "precision", "float32", status=_float32_status()))
     rows.append(_row("drag", "dem_substeps", "-", status=_NO_DEM))
     rows.append(_row("drag", "youngs_modulus", "-", status=_NO_DEM))
