@@ -49,6 +49,7 @@ __all__ = [
     "NOISE_LEVEL_DB",
     "PAPER_DISTANCES_M",
     "PAPER_TABLES",
+    "PAPER_TABLE_MEASURES",
     "PAPER_TRIAL_CYCLES",
     "REFERENCE_DISTANCE_M",
     "attenuate",
@@ -92,15 +93,16 @@ def _row(values: tuple[float, float, float]) -> dict[float, float]:
     return dict(zip((25.0, 50.0, 75.0), values, strict=True))
 
 
-_TABLE_MEASURES = ("average_pressure_pa", "trimmed_pressure_pa", "impulse_per_area_pa_s")
+#: The three wall measures of Tables 1-3, in the tables' order (see :data:`PAPER_TABLES`).
+PAPER_TABLE_MEASURES = ("average_pressure_pa", "trimmed_pressure_pa", "impulse_per_area_pa_s")
 
 
 def _table(*rows: tuple[tuple[float, float, float], tuple[float, float, float]],
            ) -> dict[str, dict[str, dict[float, float]]]:
     """``{measure: {"upper": {f: v}, "lower": {f: v}}}`` from one ``(upper, lower)`` pair of
-    values at 25/50/75 Hz per measure of :data:`_TABLE_MEASURES`, in that order."""
+    values at 25/50/75 Hz per measure of :data:`PAPER_TABLE_MEASURES`, in that order."""
     return {m: {"upper": _row(upper), "lower": _row(lower)}
-            for m, (upper, lower) in zip(_TABLE_MEASURES, rows, strict=True)}
+            for m, (upper, lower) in zip(PAPER_TABLE_MEASURES, rows, strict=True)}
 
 
 #: Tables 1-3 of the paper (Sec. 4.2), all at |E0| = 1e10 N/C, q = 1e-15 C, f = 25/50/75 Hz.

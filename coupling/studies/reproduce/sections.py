@@ -200,9 +200,6 @@ def _coulomb_note(scene: Any) -> str:
             " of it at q = 1e-12 C).  Finding (i) therefore holds only to that order here.")
 
 
-_MEASURES = ("average_pressure_pa", "trimmed_pressure_pa", "impulse_per_area_pa_s")
-
-
 def _fracture_setup_line(ctx: StudyContext, points: Sequence[Any]) -> str:
     from coupling.scene import scene_from_dict
 
@@ -262,7 +259,7 @@ def fracture_study(ctx: StudyContext) -> None:
     """The ``fracture`` study: the packings (Fig. 5), the sweep, Fig. 6 and Tables 1-3 beside
     the paper's (``fracture_tables.csv``) in its section of the report, which says NOT RUN and
     why when the study cannot run."""
-    from coupling.studies.snr import PAPER_TABLES
+    from coupling.studies.snr import PAPER_TABLE_MEASURES, PAPER_TABLES
 
     lines = ["## fracture (Sec. 4, Figs. 5-6, Tables 1-3)", ""]
     ok, reason = fracture_availability()
@@ -315,14 +312,14 @@ def fracture_study(ctx: StudyContext) -> None:
     ours: dict[tuple[float, str, str, float], float] = {}
     for r in ctx.fracture_records or []:
         for wall in ("upper", "lower"):
-            for m in _MEASURES:
+            for m in PAPER_TABLE_MEASURES:
                 ours[(r["params"]["svf"], m, wall, r["params"]["frequency_hz"])] = \
                     r["measures"][f"{wall}_{m}"]
     rows_csv = []
     for ti, svf in ((1, 0.10), (2, 0.35)):
         lines += [f"### Table {ti}: SVF {100 * svf:.0f} %", "",
                   "| measure | wall | f [Hz] | paper | ours |", "|---|---|---|---|---|"]
-        for m in _MEASURES:
+        for m in PAPER_TABLE_MEASURES:
             for wall in ("upper", "lower"):
                 for f in FRACTURE_FREQUENCIES_HZ:
                     pv = PAPER_TABLES[svf][m][wall][f]
@@ -338,7 +335,7 @@ def fracture_study(ctx: StudyContext) -> None:
                "PAPER_TABLES); 'ours' the ratio of our two runs ('-': our 10 % value is 0)."), "",
               "| measure | wall | f [Hz] | paper | paper, Tables 1-2 | ours |",
               "|---|---|---|---|---|---|"]
-    for m in _MEASURES:
+    for m in PAPER_TABLE_MEASURES:
         for wall in ("upper", "lower"):
             for f in FRACTURE_FREQUENCIES_HZ:
                 pv = PAPER_TABLES["scaling_35_over_10"][m][wall][f]
