@@ -75,7 +75,7 @@ def scene_particles(scene: Scene, base_dir: Path | None = None,
                     cache_dir: Path | None = None) -> ParticleSet:
     """Collect explicit or packed particles of a scene into arrays.
 
-    Packed particles come from :func:`coupling.fracture_scene.packed_state_for_scene`:
+    Packed particles come from :func:`coupling.scene.fracture.packed_state_for_scene`:
     ``packing.state_path`` (relative to ``base_dir``), else a matching
     ``packed_state.npz`` in ``cache_dir``, else a fresh packing run cached there.
 

@@ -75,7 +75,7 @@ def test_child_environment_shares_the_cores():
 def test_sweep_points_get_their_share_of_the_cores(monkeypatch):
     """run_point hands the subprocess 1 / concurrent_runs of the cores (no subprocess is
     started here: subprocess.run is replaced)."""
-    from coupling import sweep
+    from coupling.studies import sweep
 
     seen = {}
 

@@ -10,18 +10,18 @@ orchestration that is the rest of the loop) for
   q = 1e-15 C, in the periodic rough-walled gel-filled slot: IMB on the voxelised walls,
   mesh walls ``lower``/``upper``, 80 x 80 x 46 lattice, dx = 12.5 um, tau = 0.98, 4 DEM
   substeps, 1e10 N/C at 50 Hz across the slot, body force), shortened to ``--steps``
-  coupled steps.  The packing is made once (``coupling.fracture_scene.
+  coupled steps.  The packing is made once (``coupling.scene.fracture.
   packed_state_for_scene``) and every run loads it through ``packing.state_path``;
 * ``fracture_box_35`` (on request only): the same physics in a closed 1 x 1 x 0.6 mm box
-  with 401 spheres on a cubic arrangement, the stand-in used before the driver ran the slot;
+  with 401 spheres on a cubic arrangement, a closed-box stand-in for the slot;
 
 and the saving from switching parts off: Coulomb off (``coulomb.enabled = false``), EM
 off (no field, no Coulomb), and wall-force sampling off (measured on the run's own
 LIGGGHTS instance, ``Liggghts.run(walls="off")`` against ``"mean"``, because scenes have
 no switch for it).
 
-For every scene it reports, measured in the same process, the two targets of issue 7 (stated
-for ``fracture_35``): the Python orchestration share of the wall time (target <= 5 %) and the
+For every scene it reports, measured in the same process, the two performance targets set for
+``fracture_35``: the Python orchestration share of the wall time (target <= 5 %) and the
 coupled step relative to the plain LBM step of the same lattice (:class:`lbm.solver.LBMSolver`,
 same shape, periodicity, solid voxel mask of the rock, body force, dtype and tau; target
 <= 2.5x).  The plain step is timed (``max(--steps, 50)`` steps) right before and right
@@ -56,7 +56,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-#: Targets of issue 7 for the fracture scene at 35 %.
+from lbm.arguments import integer
+
+#: Performance targets of the fracture scene at 35 %: orchestration share of the wall time,
+#: and the coupled step over the plain LBM step.
 ORCHESTRATION_TARGET = 0.05
 COUPLED_OVER_LBM_TARGET = 2.5
 #: Fewest plain LBM steps timed on each side of a repeat (~0.1 s at the fracture lattice;
@@ -138,7 +141,7 @@ def fracture_35_scene_dict() -> dict[str, Any]:
 
 SCENES = {"default": default_scene_dict, "fracture_35": fracture_35_scene_dict,
           "fracture_box_35": fracture_box_scene_dict}
-#: Scenes whose targets the result lists (issue 7 states them for the fracture scene at 35 %).
+#: Scenes whose targets the result lists (the targets are set for the fracture scene at 35 %).
 TARGET_SCENES = ("fracture_35", "fracture_box_35")
 
 
@@ -357,15 +360,12 @@ def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, An
 def _machine() -> dict[str, Any]:
     info: dict[str, Any] = {"python": platform.python_version(), "cpus": os.cpu_count(),
                             "platform": platform.platform()}
-    try:
-        import numba
+    import numba
 
-        from lbm.simd import vector_width
+    from lbm.simd import vector_width
 
-        info["numba_threads"] = numba.get_num_threads()
-        info["vector_width_bits"] = vector_width()
-    except ImportError:  # pragma: no cover
-        pass
+    info["numba_threads"] = numba.get_num_threads()
+    info["vector_width_bits"] = vector_width()
     try:
         info["load_average_1min"] = os.getloadavg()[0]
     except OSError:  # pragma: no cover
@@ -412,9 +412,7 @@ def run_bench(scenes: list[str], steps: int, repeats: int) -> dict[str, Any]:
 
 def _check_args(args: argparse.Namespace) -> list[str]:
     for name in ("steps", "repeats"):
-        value = getattr(args, name)
-        if value < 1:
-            raise ValueError(f"--{name} must be >= 1, got {value}")
+        integer(f"--{name}", getattr(args, name), ge=1)
     scenes = [s.strip() for s in args.scenes.split(",") if s.strip()]
     unknown = [s for s in scenes if s not in SCENES]
     if unknown or not scenes:

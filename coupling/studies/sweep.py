@@ -8,9 +8,9 @@ run's ``results.h5`` into a few numbers.  :func:`run_sweep` runs them:
   (``processes=True``, ``threads_per_worker=1``), or on an existing scheduler
   (``scheduler="tcp://host:port"``), or serially in this process (``serial=True``);
 * every point runs in a **fresh Python subprocess** (``python -m coupling.studies.sweep``)
-  started by the worker, so a LIGGGHTS fatal error -- which calls ``exit()`` and cannot be caught
-  (``/work/shared/notes/liggghts-library.md``) -- ends only that subprocess and is recorded as
-  that point's failure; the worker and the sweep go on;
+  started by the worker, so a LIGGGHTS fatal error -- any LIGGGHTS ``ERROR`` calls ``exit(1)``
+  or ``MPI_Abort`` in the library, with no Python exception to catch -- ends only that
+  subprocess and is recorded as that point's failure; the worker and the sweep go on;
 * each finished point is written at once to ``OUT/points/<key>.json`` (atomic rename), so an
   interrupted sweep, started again with the same points, reuses the finished ones (matched by
   a hash of the point) and computes only the rest (and, by default, the ``failed`` ones);
@@ -49,6 +49,8 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from lbm.arguments import integer, real
 
 __all__ = [
     "STATUSES",
@@ -113,8 +115,9 @@ class SweepPoint:
 #: point computes, not where its code lives, so it names the analysis by this registered name
 #: and stays the same when the implementing module moves (cached records keep resuming).
 ANALYSIS_HASH_NAMES: dict[str, str] = {
-    "coupling.studies.reproduce:oscillation_measures": "coupling.reproduce:oscillation_measures",
-    "coupling.studies.reproduce:wall_measures": "coupling.reproduce:wall_measures",
+    "coupling.studies.reproduce.measures:oscillation_measures":
+        "coupling.reproduce:oscillation_measures",
+    "coupling.studies.reproduce.measures:wall_measures": "coupling.reproduce:wall_measures",
 }
 
 
@@ -192,8 +195,8 @@ def run_point(point: SweepPoint, *, timeout_s: float | None = None,
     """
     if not isinstance(point, SweepPoint):
         raise TypeError(f"point must be a SweepPoint, got {type(point).__name__}")
-    if timeout_s is not None and (isinstance(timeout_s, bool) or not timeout_s > 0):
-        raise ValueError(f"timeout_s must be > 0 or None, got {timeout_s!r}")
+    if timeout_s is not None:
+        real("timeout_s", timeout_s, gt=0, allow_inf=True)
     from lbm.threadlayer import child_environment
 
     env = child_environment(concurrent_runs)  # raises for a bad concurrent_runs
@@ -261,10 +264,8 @@ def _child_main(argv: Sequence[str]) -> int:
 
 
 def _json_default(value: Any) -> Any:
-    try:
-        import numpy as np
-    except ImportError:  # pragma: no cover
-        return repr(value)
+    import numpy as np
+
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):
@@ -388,8 +389,7 @@ def run_sweep(points: Sequence[SweepPoint], out_dir: str | os.PathLike[str], *,
             ("tcp://", "tls://", "inproc://", "ucx://"))):
         raise ValueError(f"scheduler must be an address like 'tcp://host:8786', got "
                          f"{scheduler!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+    integer("workers", workers, ge=1)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
 

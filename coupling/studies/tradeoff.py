@@ -3,12 +3,13 @@
 Problems (each with a known answer)
 -----------------------------------
 ``drag``
-    Stokes drag on a simple cubic array of spheres against Zick & Homsy (1982), Table 2
-    (:func:`coupling.checks.imb.drag_array_case`; ``/work/shared/reference/validation.md``
-    Sec. 1).  Error: ``|K / K_ref - 1|`` of the steady drag factor.
+    Stokes drag on a simple cubic array of spheres against Zick & Homsy (1982), J. Fluid
+    Mech. 115:13, Table 2 (:func:`coupling.checks.imb.drag_array_case`, which states how the
+    force and the velocity are normalised).  Error: ``|K / K_ref - 1|`` of the steady drag
+    factor.
 ``oscillating``
     A free sphere driven by ``F0 sin(omega t)`` in a periodic box against Landau &
-    Lifshitz (:mod:`coupling.checks.oscillating`; validation.md Sec. 2).  Error:
+    Lifshitz, *Fluid Mechanics*, Sec. 24, problem 5 (:mod:`coupling.checks.oscillating`).  Error:
     ``|X / X_ref - 1|`` of the steady displacement amplitude relative to the fluid's mean
     motion.
 
@@ -41,18 +42,19 @@ from __future__ import annotations
 
 import argparse
 import csv
-import inspect
 import json
 import math
 import statistics
 import sys
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from lbm.arguments import choice, integer
 
 #: Accuracy targets (relative error) of the recommendations.
 TARGETS: tuple[float, ...] = (0.02, 0.05, 0.10)
@@ -104,7 +106,6 @@ class Scale:
     osc_force_intervals: tuple[int, ...]
     repeats: int = 5
     block: int = 10
-    extra: dict[str, Any] = field(default_factory=dict)
 
 
 #: The two scales.  ``ci`` fits in ~10 minutes on the shared 2-core machine.
@@ -158,8 +159,8 @@ def median_step_seconds(shape: tuple[int, int, int], radius: float, tau: float,
     from lbm.equilibrium import equilibrium
     from lbm.imb import IMBCoupling
 
-    if repeats < 1 or block < 1:
-        raise ValueError(f"repeats and block must be >= 1; got {repeats}, {block}")
+    integer("repeats", repeats, ge=1)
+    integer("block", block, ge=1)
     cp = IMBCoupling(shape, tau, **imb_options)
     centre = np.array([[0.5 * n for n in shape[::-1]]], dtype=float)
     zeros = np.zeros((1, 3))
@@ -208,7 +209,6 @@ def drag_rows(scale: Scale, log: Callable[[str], None]) -> list[dict[str, Any]]:
     """Rows of the drag problem (Zick & Homsy) for ``scale``."""
     from coupling.checks.imb import drag_array_case
 
-    params = inspect.signature(drag_array_case).parameters
     base = dict(scale.drag_baseline)
     phi = scale.drag_phi
     variants: list[tuple[str, object, dict[str, Any]]] = [("baseline", "baseline", {})]
@@ -238,25 +238,9 @@ def drag_rows(scale: Scale, log: Callable[[str], None]) -> list[dict[str, Any]]:
                          settings=json.dumps({"phi": phi, **kw, "tau": res["tau"],
                                               "a_over_dx_actual": res["a_over_dx"]}),
                          note=f"K={res['K']:.4f} K_ref={res['K_ref']}"))
-    if "solid_fraction" in params:
-        kw = {**base, "solid_fraction": "distance"}
-        log("drag solid_fraction=distance")
-        res = drag_array_case(phi, **kw)
-        n = int(res["L"])
-        step_s = median_step_seconds(
-            (n, n, n), float(res["a_over_dx"]), float(res["tau"]),
-            {"weighting": kw["weighting"], "operator": kw["operator"],
-             "solid_fraction": "distance"}, repeats=scale.repeats, block=scale.block,
-            moving=False)
-        rows.append(_row("drag", "solid_fraction", "distance", error=abs(res["rel_error"]),
-                         signed_error=res["rel_error"], cost_s=res["steps"] * step_s,
-                         steps=res["steps"], nodes=n**3, step_s=step_s,
-                         mlups=n**3 / step_s / 1e6, wall_s=res["seconds"],
-                         settings=json.dumps({"phi": phi, **kw})))
-    else:
-        rows.append(_row("drag", "solid_fraction", "distance",
-                         status="not supported: coupling.checks.imb.drag_array_case has no "
-                                "solid_fraction option (it always uses sub-cell sampling)"))
+    rows.append(_row("drag", "solid_fraction", "distance",
+                     status="not supported: coupling.checks.imb.drag_array_case has no "
+                            "solid_fraction option (it always uses sub-cell sampling)"))
     rows.append(_row("drag", "precision", "float32", status=_float32_status()))
     rows.append(_row("drag", "dem_substeps", "-", status=_NO_DEM))
     rows.append(_row("drag", "youngs_modulus", "-", status=_NO_DEM))
@@ -449,8 +433,7 @@ def run_study(scale: str, out_dir: str | Path, *, problems: tuple[str, ...] = PR
     problems : a subset of :data:`PROBLEMS`.
     log : progress messages (default: stderr).
     """
-    if not isinstance(scale, str) or scale not in SCALES:
-        raise ValueError(f"scale must be one of {list(SCALES)}; got {scale!r}")
+    choice("scale", scale, tuple(SCALES))
     bad = [p for p in problems if p not in PROBLEMS]
     if bad or not problems:
         raise ValueError(f"problems must be a non-empty subset of {list(PROBLEMS)}; "
