@@ -41,7 +41,9 @@ A rank at a non-periodic global end has ``MPI.PROC_NULL`` there (no message).
 
 :class:`LatticeSlab` holds one slab and its buffers and knows nothing of MPI (so the
 exchange can be driven in one process, as the tests do); :class:`MpiLattice` adds the
-communicator.  ``mpi4py`` is imported only by :class:`MpiLattice`.
+communicator.  ``mpi4py`` is imported only by :class:`MpiLattice`; where LIGGGHTS shares
+the process, import it first through ``coupling.parallel.import_mpi`` so that both use
+the same MPI library.
 """
 
 from __future__ import annotations
@@ -355,8 +357,8 @@ class MpiLattice:
         try:
             from mpi4py import MPI
         except ImportError as exc:  # the optional extra
-            raise ImportError("MpiLattice needs mpi4py built against the MPI of LIGGGHTS "
-                              "(the `mpi` extra, see README)") from exc
+            raise ImportError("MpiLattice needs mpi4py (the `mpi` extra: pip install "
+                              "'.[mpi]', see docs/mpi-design.md)") from exc
         if not isinstance(comm, MPI.Comm):
             raise TypeError(f"comm must be an mpi4py.MPI.Comm; got {type(comm).__name__}")
         self._mpi = MPI

@@ -1,0 +1,110 @@
+"""One lattice and one LIGGGHTS instance over 2 MPI ranks (coupling.checks.mpi, mpirun).
+
+The MPI programs run in a child ``mpirun.openmpi -n 2`` job; these tests read the JSON
+that rank 0 prints.  They are skipped where the ``mpi`` extra is not installed (no
+mpi4py) or Open MPI's launcher is missing; the argument checks at the end run anywhere.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from coupling.parallel import lattice_planes, z_planes
+
+ROOT = Path(__file__).resolve().parent.parent
+MPIRUN = Path("/usr/bin/mpirun.openmpi")
+HAVE_MPI4PY = importlib.util.find_spec("mpi4py") is not None
+
+needs_mpi = pytest.mark.skipif(
+    not (HAVE_MPI4PY and MPIRUN.is_file()),
+    reason="needs the `mpi` extra (mpi4py built against Open MPI, see README) and "
+           f"{MPIRUN} (apt-get install openmpi-bin libopenmpi-dev)")
+
+
+def _mpirun(check: str, tmp_path: Path, ranks: int = 2) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"]
+                                     if env.get("PYTHONPATH") else "")
+    env["NUMBA_NUM_THREADS"] = "1"  # one core per rank on a small machine
+    if os.geteuid() == 0:  # Open MPI refuses root unless told
+        env["OMPI_ALLOW_RUN_AS_ROOT"] = "1"
+        env["OMPI_ALLOW_RUN_AS_ROOT_CONFIRM"] = "1"
+    argv = [str(MPIRUN), "-n", str(ranks), sys.executable, "-m", "coupling.checks.mpi",
+            check, "--json", "--log-dir", str(tmp_path)]
+    proc = subprocess.run(argv, env=env, cwd=str(ROOT), capture_output=True, text=True,
+                          timeout=900, check=False)
+    assert proc.returncode == 0, f"{' '.join(argv)} failed:\n{proc.stderr[-4000:]}"
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@needs_mpi
+def test_two_rank_lattice_equals_the_single_process_solver_bitwise(tmp_path):
+    # Own nodes run the single-process code path on the same inputs (lbm.parallel), so
+    # the gathered populations must be bitwise those of LBMSolver.
+    out = _mpirun("lattice", tmp_path)
+    assert out["ranks"] == 2 and out["steps"] == 50
+    assert out["equal"], out
+    assert out["max_abs_diff"] == 0.0
+    _, ny, nx = out["shape_zyx"]
+    ranks = out["per_rank"]
+    assert [r["bounds"] for r in ranks] == [[0, 10], [10, 20]]
+    for r in ranks:  # periodic z: both faces, 5 populations of ny x nx float64 each
+        assert r["halo_bytes_sent_per_step"] == 2 * 5 * ny * nx * 8
+        assert r["exchange_us_median"] > 0.0
+
+
+@needs_mpi
+def test_two_rank_liggghts_follows_the_one_rank_trajectory(tmp_path):
+    out = _mpirun("liggghts", tmp_path)
+    assert out["ranks"] == 2 and out["grid"] == [1, 1, 2]
+    # the sub-domains are the planes of the uniform split, bit for bit
+    assert out["planes_match_formula"] and out["planes_m"] == [0.0, 0.01, 0.02]
+    assert out["owned_atoms_inside_sub_domain"]
+    assert out["initial_positions_equal"]  # same atom ids for the same spheres
+    # the run exercised the decomposition: atoms crossed the plane, ghosts existed
+    assert out["atoms_changed_rank"] > 0 and out["min_ghost_atoms"] > 0
+    assert out["max_travel_m"] > 1e-3
+    assert out["grid_one"] == [1, 1, 1]
+    assert out["max_omega_rad_s"] > 1.0  # rad/s; zero without frictional contacts
+    # 2 ranks sum each atom's contact forces in another order than 1 rank: round-off
+    # only, 1e-12 relative in position (the measured difference is in the JSON).
+    assert max(out["max_position_rel_diff"]) <= 1e-12, out["max_position_rel_diff"]
+
+
+def test_z_planes_are_liggghts_uniform_split():
+    assert z_planes(0.0, 0.02, 2).tolist() == [0.0, 0.01, 0.02]
+    p = z_planes(-0.001, 0.02, 3)
+    assert p[0] == -0.001 and p[-1] == 0.02
+    assert p[1] == -0.001 + 0.021 * (1 * 1.0 / 3)
+    with pytest.raises(ValueError, match="zhi_m must be >"):
+        z_planes(0.02, 0.0, 2)
+    with pytest.raises(ValueError, match="n must be >= 1"):
+        z_planes(0.0, 1.0, 0)
+
+
+def test_lattice_planes_measure_from_the_lattice_low_face():
+    got = lattice_planes([0.0, 0.01, 0.02], origin_z_m=0.0, dx_m=0.001)
+    assert np.allclose(got, [0.0, 10.0, 20.0], rtol=0, atol=1e-12)  # (z - 0) / dx rounding
+    assert lattice_planes([0.002], origin_z_m=0.001, dx_m=0.5e-3).tolist() == [2.0]
+    with pytest.raises(ValueError, match="dx_m must be > 0"):
+        lattice_planes([0.0], origin_z_m=0.0, dx_m=0.0)
+
+
+@pytest.mark.skipif(HAVE_MPI4PY, reason="mpi4py is installed: the missing-extra message "
+                                        "cannot be seen here")
+def test_without_mpi4py_the_mpi_classes_name_the_extra():
+    from coupling.parallel import MpiLiggghts
+    from lbm.parallel import MpiLattice
+
+    with pytest.raises(ImportError, match="`mpi` extra"):
+        MpiLattice(None, (4, 4, 4), 0.8)
+    with pytest.raises(ImportError, match="`mpi` extra"):
+        MpiLiggghts(None)
