@@ -183,3 +183,20 @@ def test_health_stats_cover_the_own_planes_only():
     assert slab.health_stats()[0] == 0.0
     slab.solver.f[:, 3, 2, 1] = np.nan
     assert slab.health_stats()[0] == 1.0
+
+
+def test_reduced_health_figures_give_the_solver_decision():
+    # [bad, nonpositive, rho_min, u2_max] as MpiLattice.check_health reduces them.
+    from lbm.parallel import _raise_unhealthy
+    from lbm.solver import LBMHealthError
+    from lbm.units import CS
+
+    assert _raise_unhealthy(np.array([0.0, 0.0, 0.99, (0.1 * CS) ** 2]), 7, 0.3) == \
+        pytest.approx(0.1, rel=1e-15)  # sqrt of a square, rounding only
+    with pytest.raises(LBMHealthError, match="step 7: density or velocity is NaN/inf at 2"):
+        _raise_unhealthy(np.array([2.0, 0.0, 1.0, 0.0]), 7, 0.3)
+    with pytest.raises(LBMHealthError, match="density <= 0"):
+        _raise_unhealthy(np.array([0.0, 1.0, -0.5, 0.0]), 7, 0.3)
+    with pytest.raises(LBMHealthError, match="Mach number 0.4 exceeds the limit 0.3") as err:
+        _raise_unhealthy(np.array([0.0, 0.0, 1.0, (0.4 * CS) ** 2]), 9, 0.3)
+    assert err.value.step == 9

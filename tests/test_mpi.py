@@ -7,6 +7,7 @@ mpi4py) or Open MPI's launcher is missing; the argument checks at the end run an
 
 from __future__ import annotations
 
+import importlib.metadata
 import importlib.util
 import json
 import os
@@ -22,11 +23,16 @@ from coupling.parallel import lattice_planes, z_planes
 ROOT = Path(__file__).resolve().parent.parent
 MPIRUN = Path("/usr/bin/mpirun.openmpi")
 HAVE_MPI4PY = importlib.util.find_spec("mpi4py") is not None
+try:
+    importlib.metadata.distribution("mpich")
+    HAVE_MPICH_WHEEL = True
+except importlib.metadata.PackageNotFoundError:
+    HAVE_MPICH_WHEEL = False
 
 needs_mpi = pytest.mark.skipif(
     not (HAVE_MPI4PY and MPIRUN.is_file()),
-    reason="needs the `mpi` extra (mpi4py built against Open MPI, see README) and "
-           f"{MPIRUN} (apt-get install openmpi-bin libopenmpi-dev)")
+    reason="needs mpi4py (the `mpi` extra: pip install '.[mpi]', docs/mpi-design.md) and "
+           f"Open MPI's launcher {MPIRUN} (apt-get install openmpi-bin)")
 
 
 def _mpirun(check: str, tmp_path: Path, ranks: int = 2) -> dict:
@@ -77,6 +83,27 @@ def test_two_rank_liggghts_follows_the_one_rank_trajectory(tmp_path):
     # 2 ranks sum each atom's contact forces in another order than 1 rank: round-off
     # only, 1e-12 relative in position (the measured difference is in the JSON).
     assert max(out["max_position_rel_diff"]) <= 1e-12, out["max_position_rel_diff"]
+
+
+def _python(code: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    return subprocess.run([sys.executable, "-c", code], env=env, cwd=str(ROOT),
+                          capture_output=True, text=True, timeout=120, check=False)
+
+
+@pytest.mark.skipif(not (HAVE_MPI4PY and HAVE_MPICH_WHEEL),
+                    reason="needs mpi4py and PyPI's mpich beside it (the test extra's)")
+def test_import_mpi_binds_mpi4py_to_liggghts_open_mpi_and_says_when_too_late():
+    # With MPICH in the interpreter's folders, a plain import binds mpi4py to MPICH;
+    # import_mpi (LIGGGHTS loaded first) gives Open MPI, and refuses after a plain import.
+    ok = _python("from coupling.parallel import import_mpi\n"
+                 "print(import_mpi().Get_library_version().splitlines()[0])")
+    assert ok.returncode == 0, ok.stderr[-2000:]
+    assert ok.stdout.startswith("Open MPI")
+    late = _python("from mpi4py import MPI\nfrom coupling.parallel import import_mpi\n"
+                   "import_mpi()")
+    assert late.returncode != 0
+    assert "LIGGGHTS links Open MPI but mpi4py uses 'MPICH" in late.stderr
 
 
 def test_z_planes_are_liggghts_uniform_split():
