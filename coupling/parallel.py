@@ -37,7 +37,7 @@ from typing import Self
 import numpy as np
 
 from coupling.deck_check import VariableValue, format_variables
-from coupling.liggghts import _load, find_library
+from coupling.liggghts.library import _load, find_library
 from lbm.arguments import integer, real
 
 #: Per-atom vector arrays :meth:`MpiLiggghts.owned` and :meth:`MpiLiggghts.gather_by_id` read.
