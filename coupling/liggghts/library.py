@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import ctypes
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -100,6 +100,53 @@ def _load(path: Path) -> ctypes.CDLL:
         function.restype = restype
     _CDLLS[key] = lib
     return lib
+
+
+# --------------------------------------------------------------------------- exit hook
+
+#: ``void handler(int status, void *arg)``, the callback type of glibc's ``on_exit``.
+_EXIT_CALLBACK = ctypes.CFUNCTYPE(None, ctypes.c_int, ctypes.c_void_p)
+#: The callbacks handed to ``on_exit``, kept alive for the life of the process.
+_EXIT_CALLBACKS: list[object] = []
+
+
+def _libc() -> ctypes.CDLL:
+    libc = ctypes.CDLL(None)
+    libc.on_exit.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    libc.on_exit.restype = ctypes.c_int
+    return libc
+
+
+def call_on_exit(function: Callable[[int], None]) -> None:
+    """Have the C library call ``function(status)`` when something calls ``exit(status)``.
+
+    This is how a LIGGGHTS ``ERROR`` (which calls ``exit(1)``) still reaches Python: the
+    callback runs inside that ``exit`` with the interpreter alive.  A normal end of the
+    interpreter also ends in ``exit``, after Python is shut down, when the callback
+    could not run: :func:`skip_exit_handlers` must be called at interpreter shutdown
+    (:mod:`coupling.lifecycle` registers it with :mod:`atexit`).
+
+    Raises
+    ------
+    OSError
+        ``on_exit`` failed (glibc has no limit on the number of handlers).
+    """
+    callback = _EXIT_CALLBACK(lambda status, arg: function(status))
+    _EXIT_CALLBACKS.append(callback)
+    if _libc().on_exit(ctypes.cast(callback, ctypes.c_void_p), None) != 0:
+        raise OSError("on_exit failed to register the exit callback")
+
+
+def skip_exit_handlers() -> None:
+    """End the process with ``_exit(status)`` as soon as the C library's ``exit`` runs.
+
+    Registered last, ``_exit`` is the first exit handler to run: the callbacks of
+    :func:`call_on_exit` (and the C-level handlers of other libraries) are skipped, the
+    exit status is kept.  For a normal interpreter shutdown only, where Python can no
+    longer be entered.
+    """
+    libc = _libc()
+    libc.on_exit(ctypes.cast(libc._exit, ctypes.c_void_p), None)
 
 
 class Library:

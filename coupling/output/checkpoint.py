@@ -1,15 +1,14 @@
 """Checkpoints of a run's state: ``.npz`` files written atomically.
 
 :func:`write_checkpoint` writes to a temporary name in the target folder, fsyncs and
-renames it into place, so a checkpoint on disk is always complete; :func:`read_checkpoint`
-reads one back as a :class:`Checkpoint`.
+renames it into place (:func:`coupling.lifecycle.atomic_write`), so a checkpoint on disk
+is always complete; :func:`read_checkpoint` reads one back as a :class:`Checkpoint`.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import tempfile
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from coupling.lifecycle import atomic_write
 from coupling.output.hdf5 import FORMAT_VERSION
 from lbm.arguments import integer, real
 
@@ -79,26 +79,8 @@ def write_checkpoint(path: str | os.PathLike[str], state: Mapping[str, Any], ste
     target = Path(path)
     if target.suffix != ".npz":
         target = target.with_name(target.name + ".npz")
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **arrays, **{_CKPT_META: np.array(header_text)})
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    try:  # make the rename durable
-        dir_fd = os.open(target.parent, os.O_RDONLY)
-    except OSError:
-        return target
-    try:
-        os.fsync(dir_fd)
-    finally:
-        os.close(dir_fd)
-    return target
+    return atomic_write(target, lambda fh: np.savez(fh, **arrays,
+                                                     **{_CKPT_META: np.array(header_text)}))
 
 
 def read_checkpoint(path: str | os.PathLike[str]) -> Checkpoint:
