@@ -9,7 +9,16 @@ particles, external forces, runs and wall forces.  :mod:`coupling.liggghts.libra
   ``lammps_command``, ``lammps_file``, ``lammps_extract_*``, ``lammps_free``, ...).
 * A LIGGGHTS ``ERROR`` calls ``exit()``: the Python process ends with no exception.
   Every parameter this wrapper sends is validated in Python first; decks that may be
-  wrong are checked in a child process by :func:`coupling.deck_check.check_deck`.
+  wrong are checked in a child process by :func:`coupling.deck_check.check_deck`.  For
+  an ``ERROR`` that still happens, each open instance's exit handler
+  (:func:`coupling.lifecycle.on_process_exit`) prints the ``ERROR`` line of its log on
+  stderr.  Errors LIGGGHTS raises on one process only (``error->one``: "Neighbor list
+  overflow", "Too many neighbor bins") end the process through ``MPI_Abort``, which
+  runs no exit handler and writes only to the screen (``/dev/null``): those end with
+  exit status 1 and no message.
+* :mod:`coupling.liggghts.restart`: restart files (``write_restart`` / ``read_restart``
+  through the bundled decks' ``from_restart`` variable) that continue a run bit for
+  bit, contact history included.
 * Output is silenced with ``-screen /dev/null -log <file> -echo none`` (``-screen
   none`` segfaults with STL meshes); :attr:`Liggghts.log_path` keeps the log.
 

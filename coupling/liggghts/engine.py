@@ -18,6 +18,7 @@ from typing import Literal, Self
 import numpy as np
 
 from coupling.deck_check import VariableValue, format_variables
+from coupling.liggghts import restart
 from coupling.liggghts.library import AtomArrays, Handle, Library
 from lbm.arguments import choice, integer, real, vector3
 
@@ -127,6 +128,9 @@ class Liggghts:
         self._mean_period = 0  # period p of the live fix ave/time 1 p p; 0: none
         self._trace_path: Path | None = None  # file of the live fix print; None: none
         self._trace_offset = 0
+        from coupling.lifecycle import on_process_exit
+
+        self._exit_token = on_process_exit(self._report_exit)
 
     def _open_quietly(self, args: list[bytes]) -> Handle | None:
         """Open, holding back the ~240 harmless "collision detected" lines on stderr.
@@ -165,6 +169,9 @@ class Liggghts:
         """Close the instance (idempotent); delete the log if the wrapper created it."""
         if self._h is None:
             return
+        from coupling.lifecycle import remove_exit_handler
+
+        remove_exit_handler(self._exit_token)
         self._lib.close(self._h)
         self._h = None
         self._atoms.clear()
@@ -176,6 +183,32 @@ class Liggghts:
                 self.log_path.unlink()
             except FileNotFoundError:
                 pass
+
+    def last_error(self) -> str | None:
+        """The last ``ERROR`` line of the log, or None."""
+        return restart.last_error(self.log_path)
+
+    def _report_exit(self, status: int) -> None:
+        """Exit handler (:func:`coupling.lifecycle.on_process_exit`): LIGGGHTS is ending
+        the process; show its ``ERROR`` line, which went only to the log."""
+        if self._h is None:
+            return
+        line = self.last_error()
+        if line is None and status == 0:
+            return
+        what = line or f"exit status {status} and no ERROR line in the log"
+        os.write(2, f"emlbdem: LIGGGHTS ended the process: {what} (log: {self.log_path})\n"
+                 .encode(errors="replace"))
+
+    def write_restart(self, path: str | os.PathLike) -> dict[str, np.ndarray]:
+        """Write a LIGGGHTS restart file and return the force state it lacks
+        (:func:`coupling.liggghts.restart.write_restart`); the run goes on unchanged."""
+        return restart.write_restart(self, path)
+
+    def resume_forces(self, state: Mapping[str, np.ndarray]) -> None:
+        """After a deck read from a restart file: the force state :meth:`write_restart`
+        returned (:func:`coupling.liggghts.restart.resume_forces`)."""
+        restart.resume_forces(self, dict(state))
 
     @property
     def closed(self) -> bool:
@@ -566,18 +599,7 @@ class Liggghts:
     def _run_trace(self, nsteps: int, names: tuple[str, ...]) -> None:
         """Run with the per-step ``fix print`` trace on; read the new rows back."""
         if self._trace_path is None:
-            fd, name = tempfile.mkstemp(prefix="emlbdem-walltrace-", suffix=".txt")
-            os.close(fd)
-            path = Path(name)
-            if not _PATH_RE.match(str(path)):
-                path.unlink()
-                raise ValueError(f"the temporary directory gives a trace path LIGGGHTS "
-                                 f"cannot take unquoted: {path} (allowed: {_PATH_RE.pattern})")
-            fields = " ".join(f"$({v})" for v in ["step", *self._wall_values])
-            self._send(f'fix {_WALL_TRACE_ID} all print 1 "{fields}" file {path} '
-                       f'screen no title none')
-            self._trace_path = path
-            self._trace_offset = 0
+            self._start_trace()
         t0 = self.ntimestep
         self._advance(nsteps)
         with open(self._trace_path, "rb") as fh:
@@ -593,6 +615,21 @@ class Liggghts:
         means = trace.mean(axis=0)
         self._wall_mean = {name: means[i] for i, name in enumerate(names)}
         self._wall_trace = {name: trace[:, i] for i, name in enumerate(names)}
+
+    def _start_trace(self) -> None:
+        """Create the per-step ``fix print`` of the wall values into a temporary file."""
+        fd, name = tempfile.mkstemp(prefix="emlbdem-walltrace-", suffix=".txt")
+        os.close(fd)
+        path = Path(name)
+        if not _PATH_RE.match(str(path)):
+            path.unlink()
+            raise ValueError(f"the temporary directory gives a trace path LIGGGHTS "
+                             f"cannot take unquoted: {path} (allowed: {_PATH_RE.pattern})")
+        fields = " ".join(f"$({v})" for v in ["step", *self._wall_values])
+        self._send(f'fix {_WALL_TRACE_ID} all print 1 "{fields}" file {path} '
+                   f'screen no title none')
+        self._trace_path = path
+        self._trace_offset = 0
 
     def _stop_trace(self) -> None:
         self._send(f"unfix {_WALL_TRACE_ID}")
