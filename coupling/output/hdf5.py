@@ -22,8 +22,10 @@ Every dataset is chunked and resizable along its first axis.  The file is opened
 HDF5 single-writer/multiple-reader (SWMR) mode once its layout is made, so readers may
 open it (``h5py.File(path, "r", swmr=True)``) while a run writes, and a run that is
 killed leaves the file readable with every record up to the last flush.  The ``status``
-attribute is ``"running"`` while writing, then ``"completed"`` or
-``"stopped: <reason> at step N"``; a killed run leaves ``"running"``.  Open results with
+attribute is ``"running"`` while writing, then ``"completed"``,
+``"stopped: <reason> at step N"`` (the state went bad), ``"interrupted: <signal> at step
+N"`` (SIGINT or SIGTERM; resumable) or ``"failed: <reason> at step N"`` (LIGGGHTS ended
+the process, or an error in the program); a killed run leaves ``"running"``.  Open results with
 :func:`open_results` (read-only, SWMR): a file whose writer was killed keeps HDF5's
 "open for write" flag, which a plain ``h5py.File(path, "r")`` refuses (``h5clear -s``
 clears it) but an SWMR reader accepts.
@@ -241,7 +243,9 @@ class H5Writer:
     @classmethod
     def resume(cls, path: str | os.PathLike[str], step: int, *,
                flush_interval_s: float = 1.0,
-               versions: Mapping[str, str] | None = None) -> H5Writer:
+               versions: Mapping[str, str] | None = None,
+               expect_last: Mapping[str, int] | None = None, scene: Any = None,
+               scene_toml: str | None = None) -> H5Writer:
         """Continue a results file after a restart from the checkpoint at ``step``.
 
         The records with step <= ``step`` are copied (with the layout, scene and
@@ -251,10 +255,21 @@ class H5Writer:
         latter for writing, hence the copy).  Attributes ``resumed_from_step`` and
         ``versions_before_resume_json`` record the restart.
 
+        Parameters
+        ----------
+        expect_last
+            ``{kind: step}``: the last record of each kind (``particles``, ``walls``,
+            ``fields``) that must be in the file at or before ``step``, so that the
+            resumed records follow with no gap; checked before anything is changed.
+        scene, scene_toml
+            The resumed run's scene (it may end at another time), stored instead of the
+            file's own when given.
+
         Raises
         ------
         ValueError
-            If ``path`` is not an emlbdem results file.
+            If ``path`` is not an emlbdem results file, or misses records of
+            ``expect_last``.
         """
         src = Path(path)
         step_i = integer("step", step, ge=0)
@@ -262,6 +277,14 @@ class H5Writer:
             attrs = dict(old.attrs)
             if attrs.get("format") != "emlbdem-results":
                 raise ValueError(f"{src} is not an emlbdem results file")
+            for kind, want in (expect_last or {}).items():
+                steps = old[kind]["step"][:] if kind in old else np.zeros(0, dtype=np.int64)
+                have = steps[steps <= step_i]
+                last = int(have[-1]) if have.size else None
+                if last is None or last < want:
+                    raise ValueError(
+                        f"{src}: the {kind} records end at step {last} but the checkpoint "
+                        f"at step {step_i} follows step {want}: resuming would leave a gap")
             layout: dict[str, Any] = {"n_particles": 0, "wall_names": (), "field_shape": None}
             if "particles" in old:
                 layout["n_particles"] = int(old["particles/id"].shape[1])
@@ -273,9 +296,12 @@ class H5Writer:
                 layout["field_units"] = str(old["fields"].attrs["units"])
             extra = {"created_utc": attrs.get("created_utc", ""), "resumed_from_step": step_i,
                      "versions_before_resume_json": attrs.get("versions_json", "{}")}
-            scene = json.loads(attrs["scene_json"]) if "scene_json" in attrs else None
+            if scene is None and "scene_json" in attrs:
+                scene = json.loads(attrs["scene_json"])
+            if scene_toml is None:
+                scene_toml = attrs.get("scene_toml")
             tmp = src.with_name(f".{src.name}.resume-{os.getpid()}.tmp")
-            writer = cls(tmp, scene=scene, scene_toml=attrs.get("scene_toml"),
+            writer = cls(tmp, scene=scene, scene_toml=scene_toml,
                          flush_interval_s=flush_interval_s, overwrite=True, versions=versions,
                          _extra_attrs=extra, **layout)
             try:
@@ -435,12 +461,32 @@ class H5Writer:
         """Set ``status = "completed"``."""
         self._set_status("completed")
 
-    def mark_stopped(self, reason: str, step: int | None = None) -> None:
-        """Set ``status = "stopped: <reason> at step N"`` (N: ``step`` or the last step)."""
+    def _mark(self, word: str, reason: str, step: int | None) -> None:
         if not isinstance(reason, str) or not reason.strip():
             raise ValueError(f"reason must be a non-empty string, got {reason!r}")
         at = self.last_step if step is None else integer("step", step, ge=0)
-        self._set_status(f"stopped: {reason.strip()} at step {at if at is not None else 0}")
+        self._set_status(f"{word}: {reason.strip()} at step {at if at is not None else 0}")
+
+    def mark_stopped(self, reason: str, step: int | None = None) -> None:
+        """Set ``status = "stopped: <reason> at step N"`` (N: ``step`` or the last step)."""
+        self._mark("stopped", reason, step)
+
+    def mark_interrupted(self, signal_name: str, step: int | None = None) -> None:
+        """Set ``status = "interrupted: <signal> at step N"`` (a resumable stop)."""
+        self._mark("interrupted", signal_name, step)
+
+    def mark_failed(self, reason: str, step: int | None = None) -> None:
+        """Set ``status = "failed: <reason> at step N"``."""
+        self._mark("failed", reason, step)
+
+    def set_attributes(self, attrs: Mapping[str, Any]) -> None:
+        """Set root attributes (e.g. the run's thread count) and flush."""
+        self._open_check()
+        for key, value in attrs.items():
+            if key in ("format", "format_version", "status"):
+                raise ValueError(f"attribute {key!r} is the writer's own")
+            self._file.attrs[key] = value
+        self.flush()
 
     def close(self) -> None:
         """Flush and close (idempotent); the status is left as it is."""

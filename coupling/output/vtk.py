@@ -181,6 +181,9 @@ class PvdCollection:
         t = real("time_s", time_s)
         rel = os.path.relpath(Path(file), self.path.parent)
         self.entries.append((t, Path(rel).as_posix()))
+        self._write()
+
+    def _write(self) -> None:
         lines = ['<?xml version="1.0"?>\n',
                  '<VTKFile type="Collection" version="1.0" byte_order="LittleEndian">\n',
                  "  <Collection>\n"]
@@ -212,6 +215,26 @@ class VtkSeries:
         self.origin_m = tuple(float(v) for v in numeric_array("origin_m", origin_m, (3,)))
         self.fluid = PvdCollection(self.directory / "fluid.pvd")
         self.particles = PvdCollection(self.directory / "particles.pvd")
+
+    def resume(self, step: int, step_dt_s: float) -> None:
+        """Continue a series after a restart at coupled ``step``: the files of steps up to
+        it are listed again (at time ``step * step_dt_s``, as written), later ones
+        deleted (the resumed run writes them again)."""
+        step_i = integer("step", step, ge=0)
+        dt = real("step_dt_s", step_dt_s, gt=0)
+        for collection, stem, suffix in ((self.fluid, "fluid_", ".vti"),
+                                         (self.particles, "particles_", ".vtp")):
+            kept = []
+            for path in self.directory.glob(f"{stem}*{suffix}"):
+                number = path.name[len(stem):-len(suffix)]
+                if not number.isdigit():
+                    continue
+                if int(number) > step_i:
+                    path.unlink()
+                else:
+                    kept.append((int(number), path.name))
+            collection.entries = [(n * dt, name) for n, name in sorted(kept)]
+            collection._write()
 
     def write_fluid(self, step: int, time_s: float, rho: Any, u: Any,
                     point_data: Mapping[str, Any] | None = None) -> Path:
