@@ -20,13 +20,16 @@ Stability: the scene validation (:mod:`coupling.scene`) already refuses unstable
 (tau, lattice Mach from the oscillating-sphere estimate, DEM step vs Rayleigh time);
 during the run the fluid (NaN, negative density, Mach) and the particles (NaN, lattice
 Mach of their speed, leaving the domain) are checked every ``health_interval`` steps; a
-failure stops the run with its step number, writes the last good state as a checkpoint
-and marks the HDF5 file ``stopped``.
+failure stops the run with its step number, writes the last good state to
+``last_good_state.npz`` and marks the HDF5 file ``stopped``.
+
+Lifecycle: checkpoints, resume, SIGINT/SIGTERM and LIGGGHTS' ``exit()`` are described in
+:mod:`coupling.checkpointing` and :mod:`coupling.lifecycle`; the run's status values in
+:mod:`coupling.run_summary`.
 """
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable
@@ -36,7 +39,13 @@ from typing import Any, Self
 
 import numpy as np
 
-from coupling.run_summary import RunSummary, SimulationError
+from coupling import checkpointing
+from coupling.run_summary import (  # RunInterrupted: importable from here too
+    RunInterrupted,  # noqa: F401
+    RunSummary,
+    SimulationError,
+    summarize,
+)
 from coupling.scene import (
     BoxDomain,
     FractureDomain,
@@ -167,6 +176,11 @@ class CoupledSimulation:
         #: The buffer the first fluid step after a good health check writes into instead
         #: of the one holding the good state (:meth:`_remember_good`).
         self._spare_f: np.ndarray | None = None
+        #: Deck variables that make LIGGGHTS read a restart file (:meth:`restore`).
+        self._restart_variables: dict[str, Any] = {}
+        self._resumed_from: int | None = None
+        self._checkpoint_step: int | None = None
+        self._checkpoints: list[dict[str, float]] = []
 
     # ------------------------------------------------------------------ checks
     def _check_supported(self) -> None:
@@ -238,6 +252,7 @@ class CoupledSimulation:
             "wall_youngs_modulus_pa": wall.youngs_modulus_pa,
             "wall_poisson_ratio": wall.poisson_ratio,
             "timestep_s": s.derived.dem_dt_s, "skin_m": skin, "gravity_m_s2": 0.0,
+            **self._restart_variables,
         }
         if isinstance(s.domain, FractureDomain):
             self._build_fracture_dem(dem, skin)
@@ -252,6 +267,9 @@ class CoupledSimulation:
             dem.declare_walls(plane=BOX_WALLS, chunk_steps=self._dem_chunks()[0])
         else:  # pragma: no cover - guarded by _check_supported
             raise TypeError(f"domain: no DEM deck for {type(s.domain).__name__}")
+        self.dem = dem
+        if self._restart_variables:  # the atoms came from the restart file
+            return
         for i in range(p.n):
             x, y, z = p.positions_m[i]
             dem.add_sphere(x, y, z, p.diameters_m[i], p.densities_kg_m3[i])
@@ -284,9 +302,12 @@ class CoupledSimulation:
         geometry = self.scene.domain.geometry
         lower, upper = geometry.write_stl(self.out_dir)
         dem.file(deck_path("fracture_run.in"),
-                 fracture_run_variables(self.scene, lower, upper, skin_m))
+                 {**fracture_run_variables(self.scene, lower, upper, skin_m),
+                  **self._restart_variables})
         dem.declare_walls(mesh=("lower", "upper"))
         p = self.particles
+        if self._restart_variables:  # the atoms came from the restart file
+            return
         # Liggghts.add_sphere requires the whole sphere inside the box on every axis; in
         # the slot x and y are periodic, so spheres may straddle the seam: insert them
         # with the same two commands, checking only z against the box.
@@ -558,64 +579,23 @@ class CoupledSimulation:
             state.update(positions_m=pos, velocities_m_s=vel, omega_rad_s=om)
         self._last_good = state
 
-    def _checkpoint_arrays(self) -> dict[str, np.ndarray]:
-        arrays: dict[str, np.ndarray] = {}
-        if self.fluid is not None:
-            arrays["f"] = self.fluid.f
-        if self.dem is not None and self.particles.n:
-            pos, vel, om = self._dem_state()
-            arrays.update(positions_m=pos, velocities_m_s=vel, omega_rad_s=om)
-        return arrays
-
-    def _write_checkpoint(self, arrays: dict[str, np.ndarray], step: int) -> Path:
-        from coupling.output import write_checkpoint
-
-        path = self.out_dir / "checkpoint.npz"
-        write_checkpoint(path, arrays, step, step * self.step_dt_s)
-        return path
-
-    def restore(self, checkpoint_path: str | Path) -> int:
-        """Load a checkpoint (``--resume``); returns the step it was written at.
-
-        The fluid populations and the particle positions, velocities and angular
-        velocities are restored; LIGGGHTS' tangential contact history is not (it restarts
-        from zero, which matters only for particles in contact at the checkpoint).
-        """
-        from coupling.output import read_checkpoint
-
-        ck = read_checkpoint(checkpoint_path)
-        arrays = ck.arrays
-        if self.fluid is not None:
-            if "f" not in arrays or arrays["f"].shape != self.fluid.f.shape:
-                raise ValueError(f"{checkpoint_path}: no fluid state of shape "
-                                 f"{self.fluid.f.shape} (another scene?)")
-            self.fluid.f[...] = arrays["f"]
-        if self.dem is not None and self.particles.n:
-            pos = arrays.get("positions_m")
-            if pos is None or pos.shape != (self.particles.n, 3):
-                raise ValueError(f"{checkpoint_path}: no particle state for "
-                                 f"{self.particles.n} particles (another scene?)")
-            idx = self.dem.index_of_id(np.arange(1, self.particles.n + 1))
-            self.dem.positions[idx] = pos
-            self.dem.velocities[idx] = arrays["velocities_m_s"]
-            self.dem.omega[idx] = arrays["omega_rad_s"]
-            if self.imb is not None:
-                dx, dt = self.units.dx_m, self.units.dt_s
-                self.imb.update_particles((pos - self._origin_m) / dx,
-                                          arrays["velocities_m_s"] * (dt / dx),
-                                          arrays["omega_rad_s"] * dt)
-        self.step = int(ck.step)
+    def restore(self, checkpoint: str | Path) -> int:
+        """Resume from a run folder (or its ``checkpoint.npz``) before :meth:`build`
+        (:func:`coupling.checkpointing.resume`); returns the checkpoint's step."""
+        checkpointing.resume(self, checkpoint)
+        self._resumed_from = self._checkpoint_step = self.step
         return self.step
 
     # ------------------------------------------------------------------ outputs
-    def _open_outputs(self, resume: bool) -> Any:
+    def _open_outputs(self) -> Any:
         from coupling.output import H5Writer
 
         s = self.scene
         self.out_dir.mkdir(parents=True, exist_ok=True)
         path = self.out_dir / "results.h5"
-        if resume and path.is_file():
-            return H5Writer.resume(path, self.step)
+        if self._resumed_from is not None:
+            return H5Writer.resume(path, self.step, scene=s, scene_toml=self.scene_toml,
+                                   expect_last=checkpointing.expected_records(self))
         shape = self.fluid.shape if (self.fluid is not None and s.output.fields_interval) \
             else None
         walls = list(self.dem.walls) if self.dem is not None else []
@@ -642,9 +622,6 @@ class CoupledSimulation:
             h5.append_fields(self.step, t, rho_si, u_si)
             if vtk is not None:
                 vtk.write_fluid(self.step, t, rho_si, u_si)
-        ci = s.output.checkpoint_interval
-        if ci and self.step % ci == 0:
-            self._write_checkpoint(self._checkpoint_arrays(), self.step)
         self.timings["output"] += time.perf_counter() - t0
 
     def fluid_fields_si(self) -> tuple[np.ndarray, np.ndarray]:
@@ -658,106 +635,63 @@ class CoupledSimulation:
     def run(self, *, resume_from: str | Path | None = None) -> RunSummary:
         """Build (if needed), step to the scene's duration, write outputs; return the summary.
 
+        ``resume_from``: a run folder or its ``checkpoint.npz`` to continue (:meth:`restore`).
+        SIGINT and SIGTERM stop the run at the end of the coupled step under way
+        (:class:`coupling.lifecycle.DeferredStop`); checkpoints follow
+        :class:`coupling.checkpointing.CheckpointSchedule`; a LIGGGHTS ``ERROR`` that ends
+        the process still marks the HDF5 file and ``summary.json`` ``failed``
+        (:func:`coupling.lifecycle.on_process_exit`).
+
         Raises
         ------
         SimulationError
-            The state went bad; the HDF5 file is marked stopped and the last good state
-            is written to ``checkpoint.npz`` in ``out_dir``.
+            The state went bad; the HDF5 file is marked stopped, the last good state
+            written to ``last_good_state.npz``.
+        RunInterrupted
+            SIGINT or SIGTERM, with a checkpoint of the step reached; the HDF5 file and
+            ``summary.json`` say ``interrupted: <signal> at step N``.
+        coupling.checkpointing.ResumeError
+            ``resume_from`` cannot be resumed (see :meth:`restore`).
         """
-        if not self.active_parts:
-            self.build()
-        if resume_from is not None:
-            self.restore(resume_from)
-        h5 = self._open_outputs(resume=resume_from is not None)
-        vtk = None
-        if self.scene.output.vtk:
-            from coupling.output import VtkSeries
+        from coupling.run_loop import run_simulation
 
-            dx = self.scene.lattice.dx_m if self.scene.lattice is not None else 1.0
-            vtk = VtkSeries(self.out_dir / "vtk", dx)
-        bar = None
-        if self.progress:
-            from tqdm import tqdm
+        return run_simulation(self, resume_from)
 
-            bar = tqdm(total=self.n_steps, initial=self.step, unit="step", dynamic_ncols=True,
-                       desc="emlbdem")
-        status = "completed"
-        error: SimulationError | None = None
-        t_start = time.perf_counter()
-        try:
-            t0 = time.perf_counter()
-            self._remember_good()
-            self.timings["health"] += time.perf_counter() - t0
-            while self.step < self.n_steps:
-                t_now = self.step * self.step_dt_s
-                if self.fluid is not None:
-                    self._fluid_step()
-                walls: dict[str, np.ndarray] = {}
-                if self.dem is not None:
-                    walls = self._dem_step(t_now)
-                    if self.dem.natoms != self.particles.n:
-                        self.step += 1
-                        raise self._stop(
-                            f"particles: LIGGGHTS lost {self.particles.n - self.dem.natoms} of "
-                            f"{self.particles.n} atoms (a particle left the box through a "
-                            "wall within one DEM step); weaken the forcing or use a smaller "
-                            "DEM time step", h5)
+    def _coupled_step(self, h5: Any, vtk: Any) -> None:
+        """One coupled step: fluid, DEM, health check (every ``health_interval``), records."""
+        t_now = self.step * self.step_dt_s
+        if self.fluid is not None:
+            self._fluid_step()
+        walls: dict[str, np.ndarray] = {}
+        if self.dem is not None:
+            walls = self._dem_step(t_now)
+            if self.dem.natoms != self.particles.n:
                 self.step += 1
-                if self.step % self.health_interval == 0 or self.step == self.n_steps:
-                    t0 = time.perf_counter()
-                    reason = self._health()
-                    if reason is None:
-                        self._remember_good()
-                    self.timings["health"] += time.perf_counter() - t0
-                    if reason is not None:
-                        raise self._stop(reason, h5)
-                self._record(h5, vtk, walls)
-                if bar is not None:
-                    bar.update(1)
-                    if self.step % 20 == 0:
-                        bar.set_postfix_str(f"t={self.step * self.step_dt_s:.4g} s")
-        except SimulationError as exc:
-            status = f"stopped: {exc}"
-            error = exc
-        finally:
-            wall = time.perf_counter() - t_start
-            if bar is not None:
-                bar.close()
-            summary = self._summary(status, wall, h5)
-            if error is None:
-                h5.mark_completed()
-            h5.close()
-        if error is not None:
-            raise error
-        return summary
+                raise self._stop(
+                    f"particles: LIGGGHTS lost {self.particles.n - self.dem.natoms} of "
+                    f"{self.particles.n} atoms (a particle left the box through a "
+                    "wall within one DEM step); weaken the forcing or use a smaller "
+                    "DEM time step", h5)
+        self.step += 1
+        if self.step % self.health_interval == 0 or self.step == self.n_steps:
+            t0 = time.perf_counter()
+            reason = self._health()
+            if reason is None:
+                self._remember_good()
+            self.timings["health"] += time.perf_counter() - t0
+            if reason is not None:
+                raise self._stop(reason, h5)
+        self._record(h5, vtk, walls)
 
     def _stop(self, reason: str, h5: Any) -> SimulationError:
-        good = self._last_good or {}
-        ck = None
-        arrays = {k: v for k, v in good.items() if k != "step"}
-        if arrays:
-            ck = self._write_checkpoint(arrays, int(good.get("step", 0)))
-        h5.mark_stopped(reason, self.step)
-        msg = (f"run stopped at coupled step {self.step} (t = {self.step * self.step_dt_s:.6g}"
-               f" s): {reason}")
-        if ck is not None:
-            msg += f"; last good state (step {good.get('step')}) written to {ck}"
-        return SimulationError(msg, self.step, ck)
+        """Mark the run stopped for ``reason`` and write its last good state
+        (:func:`coupling.checkpointing.stop_error`); returns the error to raise."""
+        return checkpointing.stop_error(self, reason, h5)
 
     def _summary(self, status: str, wall: float, h5: Any) -> RunSummary:
-        timings = {k: v for k, v in self.timings.items() if v > 0.0}
-        timings["orchestration"] = max(0.0, wall - sum(timings.values()))
-        outputs = {"hdf5": str(h5.path)}
-        if self.dem is not None:
-            outputs["liggghts_log"] = str(self.dem.log_path)
-        summary = RunSummary(status=status, steps=self.step,
-                             simulated_s=self.step * self.step_dt_s, wall_s=wall,
-                             active_parts=list(self.active_parts), timings_s=timings,
-                             outputs=outputs)
-        path = self.out_dir / "summary.json"
-        summary.outputs["summary"] = str(path)
-        path.write_text(json.dumps(summary.to_dict(), indent=2) + "\n")
-        return summary
+        """The run's :class:`RunSummary`, written to ``summary.json`` (and the thread
+        count and threading layer to the HDF5 attributes while it is open)."""
+        return summarize(self, status, wall, h5)
 
     def close(self) -> None:
         """Close the LIGGGHTS instance (idempotent)."""
@@ -769,3 +703,4 @@ class CoupledSimulation:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+

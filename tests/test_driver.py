@@ -171,8 +171,8 @@ def test_blow_up_stops_with_step_and_keeps_data(tmp_path):
 
 
 def test_resume_continues_to_the_same_state(tmp_path):
-    """Checkpoint at step 10 of 20, resume: the final particle state equals the
-    uninterrupted run's (no contacts, so LIGGGHTS' history does not matter)."""
+    """Checkpoint at step 10 of 20, resume with the longer scene (the end may change):
+    the final particle and fluid state equals the uninterrupted run's bit for bit."""
     scene = scene_from_dict(small_box_scene())
     with CoupledSimulation(scene, tmp_path / "a", progress=False) as sim:
         sim.run()
@@ -183,8 +183,8 @@ def test_resume_continues_to_the_same_state(tmp_path):
     with CoupledSimulation(scene, tmp_path / "b", progress=False) as sim:
         sim.run(resume_from=tmp_path / "b" / "checkpoint.npz")
         pos, f = sim.dem.positions_by_id(), sim.fluid.f
-    np.testing.assert_allclose(pos, ref[0], rtol=0, atol=1e-15)
-    np.testing.assert_allclose(f, ref[1], rtol=0, atol=1e-14)
+    np.testing.assert_array_equal(pos, ref[0])
+    np.testing.assert_array_equal(f, ref[1])
 
 
 def test_cli_refuses_a_bad_scene_before_running(tmp_path, capsys):

@@ -629,7 +629,11 @@ class Output:
     """Also write ParaView files (.vti fluid, .vtp particles, .pvd series) at the same
     intervals."""
     checkpoint_interval: int = 0
-    """Steps between checkpoints (for ``--resume``); 0: none."""
+    """Steps between checkpoints (for ``--resume``); 0: none by step count."""
+    checkpoint_every_s: float = 600.0
+    """Wall-clock seconds between checkpoints; 0: none by wall clock.  With either
+    interval on, a checkpoint is also written when the run ends or is interrupted
+    (:mod:`coupling.checkpointing`)."""
 
     def __post_init__(self) -> None:
         p = _Problems()
@@ -637,7 +641,9 @@ class Output:
         p.integer("fields_interval", self.fields_interval, ge=0)
         p.boolean("vtk", self.vtk)
         p.integer("checkpoint_interval", self.checkpoint_interval, ge=0)
+        p.number("checkpoint_every_s", self.checkpoint_every_s, ge=0.0)
         p.raise_if_any()
+        _floatify(self, ("checkpoint_every_s",))
 
 
 @dataclass(frozen=True)
