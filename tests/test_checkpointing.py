@@ -306,3 +306,37 @@ def test_threads_default_and_oversubscription(monkeypatch):
     monkeypatch.setattr(os, "getloadavg", lambda: (7.0, 0.0, 0.0))
     assert lifecycle.default_threads() == 1
     assert "run fewer at once" in lifecycle.oversubscription_warning(1)
+
+
+# --------------------------------------------------------------------------- a real run
+
+def test_restore_puts_back_every_array_the_next_step_reads(tmp_path):
+    """A checkpoint written at step 30 and restored into a new simulation: the IMB
+    coupling's tables and reference positions (re-maps only after a move of 0.05 dx,
+    so they depend on the history), the fluid populations, LIGGGHTS' state and the
+    carried forces are the checkpoint's, bit for bit."""
+    from coupling.driver import CoupledSimulation
+
+    d = copy.deepcopy(SMALL_CHARGED_BOX)
+    d["lattice"]["remap_tolerance"] = 0.05
+    d["run"] = {"seconds": 30 * 0.9e-3}
+    d["output"] = {"particles_interval": 1, "checkpoint_interval": 30,
+                   "checkpoint_every_s": 0.0}
+    with CoupledSimulation(scene_from_dict(d), tmp_path, progress=False) as sim:
+        sim.run()
+        mapped = sim.imb._mapped.copy()
+        positions = sim.dem.positions_by_id()
+    assert not np.array_equal(mapped, sim.imb.positions)  # footprints lag the particle
+    ck = read_checkpoint(tmp_path / ckp.CHECKPOINT_NAME)
+    d["run"] = {"seconds": 40 * 0.9e-3}
+    with CoupledSimulation(scene_from_dict(d), tmp_path, progress=False) as again:
+        assert again.restore(tmp_path) == 30
+        state = ckp.object_state(again.imb, "imb_")
+        for name, value in state.items():
+            if name.startswith("imb__scratch") or name.endswith("_time_s"):
+                continue  # work space and timers: not state
+            assert np.array_equal(value, ck.arrays[name]), name
+        assert np.array_equal(again.imb._mapped, mapped)
+        assert np.array_equal(again.fluid.populations(), ck.arrays["fluid_f"])
+        assert np.array_equal(again.dem.positions_by_id(), positions)
+        assert np.array_equal(again._em_force, ck.arrays["em_force_n"])

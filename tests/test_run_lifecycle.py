@@ -35,7 +35,11 @@ N_STEPS = 200
 
 
 def scene_dict(steps: int = N_STEPS, **output: object) -> dict:
+    """SMALL_CHARGED_BOX for ``steps`` coupled steps.  Footprints are re-mapped only after
+    a move of 0.05 dx (as in the bundled fracture scenes; the particle moves ~0.02 dx a
+    step), so the IMB state depends on the history and a resume must restore it."""
     d = copy.deepcopy(SMALL_CHARGED_BOX)
+    d["lattice"]["remap_tolerance"] = 0.05
     d["run"] = {"seconds": steps * STEP_S}
     d["output"] = {"particles_interval": 1, "fields_interval": 50, **output}
     return d
@@ -201,6 +205,7 @@ def test_sigterm_stops_like_sigint(reference, tmp_path):
     assert "interrupted by SIGTERM at step 77" in res.stderr
     res = run_cli(scene, "--out", b, "--resume")
     assert res.returncode == 0, res.stderr[-3000:]
+    assert summary_of(b)["resumed_from_step"] == 77  # the checkpoint of the stop
     assert_same_records(a, b)
 
 
