@@ -22,9 +22,12 @@ neighbour lists; :func:`write_restart` does it and then puts ``f`` and ``torque`
 The instance that reads the file makes the same setup at the same step, so the two go
 on identically (bit for bit, contacts included).  While particles touch, a neighbour-
 list rebuild at a step where LIGGGHTS would not have rebuilt changes the order in which
-contact forces are summed (round-off) and when it rebuilds next: a run that wrote a
-checkpoint at step N and one that did not agree to round-off only, unless no particle
-touches another or a wall.
+contact forces are summed and when it rebuilds next: a run that wrote a restart file at
+step N and one that did not differ by round-off, which contacts amplify (measured, 75
+spheres piled on the floor of ``box.in``, restart after chunk 20 of 50 steps: equal to
+chunk 22, then 1.4e-8 of a diameter at chunk 23 and 1.8e-4 at chunk 39).  Without
+contacts the rebuild changes nothing, except that in a periodic box it moves a particle
+that has crossed the seam back into the box earlier (round-off in its position).
 """
 
 from __future__ import annotations
