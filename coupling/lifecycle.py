@@ -187,7 +187,7 @@ def _dispatch(status: int) -> None:
             stream.flush()
 
 
-def on_process_exit(handler: Callable[[int], None]) -> int:
+def on_process_exit(handler: Callable[[int], None], *, before_libraries: bool = False) -> int:
     """Run ``handler(status)`` if a C library ends the process with ``exit(status)``.
 
     Returns a token for :func:`remove_exit_handler`.  The handler runs with the
@@ -197,17 +197,18 @@ def on_process_exit(handler: Callable[[int], None]) -> int:
     of the Python process (see the module docstring).
 
     The C library runs its exit handlers in the reverse order of their registration,
-    and HDF5 closes itself in one: each call therefore hands the C library one more
-    callback (the first of them to run does the work, the others nothing), so that the
-    handlers run before any library registered until now has shut down, e.g. while an
-    HDF5 file opened before this call can still be written.
+    and HDF5 closes itself in one.  ``before_libraries=True`` hands the C library one
+    more callback (the first of them to run does the work, the others nothing), so that
+    the handlers run before any library that registered an exit handler until now shuts
+    down, e.g. while an HDF5 file opened before this call can still be written.
     """
     global _next_token, _armed
     if not callable(handler):
         raise TypeError(f"handler must be callable, got {type(handler).__name__}")
     from coupling.liggghts.library import call_on_exit, skip_exit_handlers
 
-    call_on_exit(_dispatch)
+    if before_libraries or not _armed:
+        call_on_exit(_dispatch)
     if not _armed:
         atexit.register(skip_exit_handlers)
         _armed = True

@@ -233,8 +233,10 @@ def _run(args: argparse.Namespace, scene: object, text: str, base: Path | None,
               f"{resume_command(args)}", file=sys.stderr)
         return exc.exit_status
     except Interrupted as exc:
-        print(f"emlbdem run: interrupted by {exc.signal_name} before the first step; "
-              "nothing to resume", file=sys.stderr)
+        where = (f"before stepping; {out / 'checkpoint.npz'} is unchanged, resume with: "
+                 f"{resume_command(args)}" if args.resume
+                 else "before the first step; nothing to resume")
+        print(f"emlbdem run: interrupted by {exc.signal_name} {where}", file=sys.stderr)
         return exc.exit_status
     except ResumeError as exc:
         return _fail(f"--resume refused: {exc}")

@@ -77,7 +77,8 @@ def run_simulation(sim: Any, resume_from: str | Path | None = None) -> RunSummar
     error: BaseException | None = None
     stop = DeferredStop()
     t_start = time.perf_counter()
-    token = on_process_exit(lambda code: _on_process_exit(sim, code, h5, t_start))
+    token = on_process_exit(lambda code: _on_process_exit(sim, code, h5, t_start),
+                            before_libraries=True)  # HDF5 must still be up
     try:
         with stop:
             t0 = time.perf_counter()

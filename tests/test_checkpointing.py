@@ -249,7 +249,8 @@ def test_exit_hook_runs_on_a_c_exit_and_survives_a_failing_handler():
             raise ValueError("handler bug")
         lifecycle.on_process_exit(broken)
         token = lifecycle.on_process_exit(lambda code: print("REMOVED", file=sys.stderr))
-        lifecycle.on_process_exit(lambda code: print("HANDLER", code, file=sys.stderr))
+        lifecycle.on_process_exit(lambda code: print("HANDLER", code, file=sys.stderr),
+                                  before_libraries=True)
         lifecycle.remove_exit_handler(token)
         print("pending output", end="")
         ctypes.CDLL(None).exit(7)
@@ -258,7 +259,7 @@ def test_exit_hook_runs_on_a_c_exit_and_survives_a_failing_handler():
     assert res.stdout == "pending output"  # flushed by the hook
     assert "an exit handler failed: ValueError: handler bug" in res.stderr
     assert "HANDLER 7" in res.stderr and "REMOVED" not in res.stderr
-    assert res.stderr.count("HANDLER") == 1  # once, although registered three times
+    assert res.stderr.count("HANDLER") == 1  # once, although handed to the C library twice
 
 
 # --------------------------------------------------------------------------- signals
