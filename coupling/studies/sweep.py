@@ -121,13 +121,22 @@ ANALYSIS_HASH_NAMES: dict[str, str] = {
 }
 
 
+#: Scene keys (section, key) a point's hash leaves out: when a run writes checkpoints
+#: changes none of its records, so it is not part of what the point computes.
+HASH_FREE_SCENE_KEYS = (("output", "checkpoint_every_s"),)
+
+
 def point_hash(point: SweepPoint) -> str:
     """SHA-256 of the point's canonical JSON: a finished record is reused only if it matches.
 
-    The analysis enters under its :data:`ANALYSIS_HASH_NAMES` name where it has one.
+    The analysis enters under its :data:`ANALYSIS_HASH_NAMES` name where it has one; the
+    scene without :data:`HASH_FREE_SCENE_KEYS`.
     """
     d = point.to_dict()
     d["analysis"] = ANALYSIS_HASH_NAMES.get(d["analysis"], d["analysis"])
+    for section, key in HASH_FREE_SCENE_KEYS:
+        if isinstance(d["scene"].get(section), Mapping):
+            d["scene"][section] = {k: v for k, v in d["scene"][section].items() if k != key}
     text = json.dumps(d, sort_keys=True, default=repr)
     return hashlib.sha256(text.encode()).hexdigest()
 
