@@ -279,7 +279,11 @@ class Liggghts:
                 self._send(f"variable {name} delete")
             self._send(f"variable {name} index {text}")
             self._variables.add(name)
-        self._lib.file(self._handle(), deck)
+        if texts.get("from_restart", "0") != "0":
+            with self._lib.quiet_stdout():  # read_restart printf()s "version 3 8"
+                self._lib.file(self._handle(), deck)
+        else:
+            self._lib.file(self._handle(), deck)
         self._needs_setup = True
         self._atoms.invalidate()
 

@@ -11,9 +11,11 @@ arrays as NumPy views and re-validates them (the nmax/nlocal pitfall of
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
-from collections.abc import Callable, Sequence
+import sys
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -114,6 +116,8 @@ def _libc() -> ctypes.CDLL:
     libc = ctypes.CDLL(None)
     libc.on_exit.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
     libc.on_exit.restype = ctypes.c_int
+    libc.fflush.argtypes = [ctypes.c_void_p]
+    libc.fflush.restype = ctypes.c_int
     return libc
 
 
@@ -181,6 +185,24 @@ class Library:
     def file(self, handle: Handle, path: Path) -> None:
         """``lammps_file``: read a deck."""
         self._lib.lammps_file(handle, os.fsencode(path))
+
+    @contextlib.contextmanager
+    def quiet_stdout(self) -> Iterator[None]:
+        """Within the block, what the C library prints on standard output (file
+        descriptor 1) is dropped; its buffer is flushed before fd 1 comes back."""
+        sys.stdout.flush()
+        saved = os.dup(1)
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, 1)
+            try:
+                yield
+            finally:
+                _libc().fflush(None)
+                os.dup2(saved, 1)
+        finally:
+            os.close(null)
+            os.close(saved)
 
     def natoms(self, handle: Handle) -> int:
         """``lammps_get_natoms``."""
