@@ -11,9 +11,11 @@ arrays as NumPy views and re-validates them (the nmax/nlocal pitfall of
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
-from collections.abc import Sequence
+import sys
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -102,6 +104,55 @@ def _load(path: Path) -> ctypes.CDLL:
     return lib
 
 
+# --------------------------------------------------------------------------- exit hook
+
+#: ``void handler(int status, void *arg)``, the callback type of glibc's ``on_exit``.
+_EXIT_CALLBACK = ctypes.CFUNCTYPE(None, ctypes.c_int, ctypes.c_void_p)
+#: The callbacks handed to ``on_exit``, kept alive for the life of the process.
+_EXIT_CALLBACKS: list[object] = []
+
+
+def _libc() -> ctypes.CDLL:
+    libc = ctypes.CDLL(None)
+    libc.on_exit.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    libc.on_exit.restype = ctypes.c_int
+    libc.fflush.argtypes = [ctypes.c_void_p]
+    libc.fflush.restype = ctypes.c_int
+    return libc
+
+
+def call_on_exit(function: Callable[[int], None]) -> None:
+    """Have the C library call ``function(status)`` when something calls ``exit(status)``.
+
+    This is how a LIGGGHTS ``ERROR`` (which calls ``exit(1)``) still reaches Python: the
+    callback runs inside that ``exit`` with the interpreter alive.  A normal end of the
+    interpreter also ends in ``exit``, after Python is shut down, when the callback
+    could not run: :func:`skip_exit_handlers` must be called at interpreter shutdown
+    (:mod:`coupling.lifecycle` registers it with :mod:`atexit`).
+
+    Raises
+    ------
+    OSError
+        ``on_exit`` failed (glibc has no limit on the number of handlers).
+    """
+    callback = _EXIT_CALLBACK(lambda status, arg: function(status))
+    _EXIT_CALLBACKS.append(callback)
+    if _libc().on_exit(ctypes.cast(callback, ctypes.c_void_p), None) != 0:
+        raise OSError("on_exit failed to register the exit callback")
+
+
+def skip_exit_handlers() -> None:
+    """End the process with ``_exit(status)`` as soon as the C library's ``exit`` runs.
+
+    Registered last, ``_exit`` is the first exit handler to run: the callbacks of
+    :func:`call_on_exit` (and the C-level handlers of other libraries) are skipped, the
+    exit status is kept.  For a normal interpreter shutdown only, where Python can no
+    longer be entered.
+    """
+    libc = _libc()
+    libc.on_exit(ctypes.cast(libc._exit, ctypes.c_void_p), None)
+
+
 class Library:
     """The C API of one ``libliggghts.so.3`` (loaded once per path, shared by instances).
 
@@ -134,6 +185,24 @@ class Library:
     def file(self, handle: Handle, path: Path) -> None:
         """``lammps_file``: read a deck."""
         self._lib.lammps_file(handle, os.fsencode(path))
+
+    @contextlib.contextmanager
+    def quiet_stdout(self) -> Iterator[None]:
+        """Within the block, what the C library prints on standard output (file
+        descriptor 1) is dropped; its buffer is flushed before fd 1 comes back."""
+        sys.stdout.flush()
+        saved = os.dup(1)
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(null, 1)
+            try:
+                yield
+            finally:
+                _libc().fflush(None)
+                os.dup2(saved, 1)
+        finally:
+            os.close(null)
+            os.close(saved)
 
     def natoms(self, handle: Handle) -> int:
         """``lammps_get_natoms``."""
