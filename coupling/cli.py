@@ -32,6 +32,8 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
                        "LBM MLUPS against the memory-bandwidth bound (JSON)"),
     ("bench", "imb"): ("coupling.checks.bench_imb",
                        "cost of the IMB coupling against the plain LBM step (JSON)"),
+    ("bench", "dem"): ("coupling.checks.bench_dem",
+                       "DEM-only driver against LIGGGHTS alone on the same deck (JSON)"),
     ("bench", "coupled"): ("coupling.checks.bench_coupled",
                            "per-part cost of coupled scenes (JSON)"),
     ("reproduce",): ("coupling.studies.reproduce.report",

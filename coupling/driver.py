@@ -10,6 +10,8 @@ One coupled step of length ``dt_LBM = N dt_DEM`` (Derived.dem_substeps = N):
    (Derived.em_interval, default N);
 4. inject hydrodynamic + electromagnetic force and torque into LIGGGHTS as per-atom
    external forces (``fix couple/lb/onetoone``, exact impulse) and run the DEM substeps.
+   A DEM-only scene runs the steps up to its next record, checkpoint or EM update as one
+   LIGGGHTS ``run N`` (:meth:`CoupledSimulation._dem_only_steps`).
 
 Only the parts a scene needs are built: no lattice without a fluid, no IMB without
 particles, no EM object without a charge and a field (or Coulomb/Biot-Savart between
@@ -249,7 +251,8 @@ class CoupledSimulation:
             # box.in always defines its lattice-fill region `inner`; keep it non-empty
             variables["inner_margin_m"] = 0.25 * min(lx, ly, lz)
             dem.file(deck_path("box.in"), variables)
-            dem.declare_walls(plane=BOX_WALLS, chunk_steps=self._dem_chunks()[0])
+            chunk = self._dem_chunks()[0] if s.fluid.enabled else None
+            dem.declare_walls(plane=BOX_WALLS, chunk_steps=chunk)
         else:  # pragma: no cover - guarded by _check_supported
             raise TypeError(f"domain: no DEM deck for {type(s.domain).__name__}")
         for i in range(p.n):
@@ -470,24 +473,34 @@ class CoupledSimulation:
     def _dem_chunks(self) -> list[int]:
         """DEM step counts of the chunks of one coupled step (EM re-evaluated per chunk)."""
         n, k = self.substeps, self.em_interval
-        if self.fluid is None:
-            return [k]
+        if not self.scene.fluid.enabled:
+            return [1]
         if k >= n:
             return [n]
         return [k] * (n // k)
 
-    def _dem_step(self, t_start: float) -> dict[str, np.ndarray]:
-        """Steps 3-4: EM forces, injection, DEM substeps; returns mean wall forces."""
+    def _pass_steps(self) -> int:
+        """Steps of the next loop pass: 1, DEM-only up to the next record or EM update."""
+        if self.scene.fluid.enabled:
+            return 1
+        out = self.scene.output
+        period = math.gcd(out.particles_interval, out.checkpoint_interval,
+                          self.em_interval if self.em is not None else 0)
+        return min(period - self.step % period, self.n_steps - self.step)
+
+    def _dem_step(self, t_start: float, steps: int = 1) -> dict[str, np.ndarray]:
+        """Steps 3-4: EM forces, injection, DEM substeps; returns the walls' mean forces."""
+        if not self.scene.fluid.enabled:
+            return self._dem_only_steps(steps)
         dem = self.dem
         dt_dem = self.scene.derived.dem_dt_s
         chunks = self._dem_chunks()
         walls = dem.walls
         wall_sum = {w: np.zeros(3) for w in walls}
         t = t_start
-        every = max(1, self.em_interval // self.substeps) if self.fluid is not None else 1
+        every = max(1, self.em_interval // self.substeps)
         for nsub in chunks:
-            refresh = (self.fluid is None or self.em_interval <= self.substeps
-                       or self.step % every == 0)
+            refresh = self.em_interval <= self.substeps or self.step % every == 0
             force = self._em_forces(t) if refresh else self._em_force
             t0 = time.perf_counter()
             dem.set_external(self._hydro_force + force, self._hydro_torque)
@@ -498,6 +511,20 @@ class CoupledSimulation:
             t += nsub * dt_dem
         total = sum(chunks)
         return {w: v / total for w, v in wall_sum.items()}
+
+    def _dem_only_steps(self, steps: int) -> dict[str, np.ndarray]:
+        """``steps`` DEM steps in one ``run``, the EM force set on multiples of ``em_interval``;
+        the walls (the force of the last step) read only when it ends on a record."""
+        if self.em is not None and (self.step % self.em_interval == 0
+                                    or self._em_force_time == -math.inf):
+            force = self._em_forces(self.step * self.step_dt_s)
+            self._timed("dem", self.dem.set_external, force, self._hydro_torque)
+        t0 = time.perf_counter()
+        self.dem.run(steps, walls="off")
+        record = (self.step + steps) % self.scene.output.particles_interval == 0
+        walls = self.dem.wall_forces() if record else {}
+        self.timings["dem"] += time.perf_counter() - t0
+        return walls
 
     # ------------------------------------------------------------------ health
     def _health(self) -> str | None:
@@ -690,20 +717,22 @@ class CoupledSimulation:
             self.timings["health"] += time.perf_counter() - t0
             while self.step < self.n_steps:
                 t_now = self.step * self.step_dt_s
+                steps = self._pass_steps()
                 if self.fluid is not None:
                     self._fluid_step()
                 walls: dict[str, np.ndarray] = {}
                 if self.dem is not None:
-                    walls = self._dem_step(t_now)
+                    walls = self._dem_step(t_now, steps)
                     if self.dem.natoms != self.particles.n:
-                        self.step += 1
+                        self.step += steps
                         raise self._stop(
                             f"particles: LIGGGHTS lost {self.particles.n - self.dem.natoms} of "
                             f"{self.particles.n} atoms (a particle left the box through a "
                             "wall within one DEM step); weaken the forcing or use a smaller "
                             "DEM time step", h5)
-                self.step += 1
-                if self.step % self.health_interval == 0 or self.step == self.n_steps:
+                self.step += steps
+                hi = self.health_interval
+                if self.step // hi != (self.step - steps) // hi or self.step == self.n_steps:
                     t0 = time.perf_counter()
                     reason = self._health()
                     if reason is None:
@@ -713,8 +742,8 @@ class CoupledSimulation:
                         raise self._stop(reason, h5)
                 self._record(h5, vtk, walls)
                 if bar is not None:
-                    bar.update(1)
-                    if self.step % 20 == 0:
+                    bar.update(steps)
+                    if self.step // 20 != (self.step - steps) // 20:
                         bar.set_postfix_str(f"t={self.step * self.step_dt_s:.4g} s")
         except SimulationError as exc:
             status = f"stopped: {exc}"

@@ -357,7 +357,8 @@ def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, An
     return result
 
 
-def _machine() -> dict[str, Any]:
+def machine_info() -> dict[str, Any]:
+    """Python, CPU count, platform, numba threads, vector width and the 1-minute load."""
     info: dict[str, Any] = {"python": platform.python_version(), "cpus": os.cpu_count(),
                             "platform": platform.platform()}
     import numba
@@ -377,7 +378,7 @@ def run_bench(scenes: list[str], steps: int, repeats: int) -> dict[str, Any]:
     """Run the benchmark; returns the JSON-ready result."""
     with tempfile.TemporaryDirectory(prefix="emlbdem_bench_") as tmp:
         work = Path(tmp)
-        out: dict[str, Any] = {"benchmark": "coupled", "machine": _machine(), "scenes": {}}
+        out: dict[str, Any] = {"benchmark": "coupled", "machine": machine_info(), "scenes": {}}
         for name in scenes:
             out["scenes"][name] = bench_scene(name, steps, repeats, work)
     for tname in TARGET_SCENES:

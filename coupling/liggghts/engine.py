@@ -68,7 +68,8 @@ def _atom_view(array: str, doc: str) -> property:
 def _atoms_by_id(array: str, doc: str) -> Callable[[Liggghts], np.ndarray]:
     """A method returning a copy of the per-atom ``array``, rows in increasing id order."""
     def by_id(self: Liggghts) -> np.ndarray:
-        return self._get(array)[self._atoms.order]
+        # np.take: a fifth of the time of fancy indexing for (1000, 3) rows
+        return np.take(self._get(array), self._atoms.order, axis=0)
     by_id.__doc__ = doc
     return by_id
 
@@ -705,8 +706,10 @@ class Liggghts:
         out = np.empty((len(self._planes) + len(self._meshes), 3))
         n = self._atoms.nlocal
         for i, name in enumerate(self._planes):
-            # force_<id> is the force ON the particles FROM the wall: reverse it.
-            out[i] = -self._atoms.views["wall:" + name].sum(axis=0) if n else 0.0
+            # force_<id> is the force ON the particles FROM the wall: reverse it.  Summed
+            # column by column, without a copy: (1000, 3).sum(axis=0) took 4x as long.
+            view = self._atoms.views["wall:" + name]
+            out[i] = [-view[:, k].sum() for k in range(3)] if n else 0.0
         h = self._handle()
         for j, name in enumerate(self._meshes):
             vec = self._lib.fix_vector(h, name, 3)
@@ -719,6 +722,12 @@ class Liggghts:
         """Force exerted by the particles on wall ``name`` at the last step, N, shape (3,)."""
         self._check_wall(name)
         return self._read_walls()[self.walls.index(name)]
+
+    def wall_forces(self) -> dict[str, np.ndarray]:
+        """Force exerted by the particles on each declared wall at the last step, N:
+        ``{name: (3,) array}``, read from LIGGGHTS' arrays after any run (``walls="off"``
+        included; no sampling fix needed)."""
+        return dict(zip(self.walls, self._read_walls(), strict=True))
 
     def wall_force_mean(self, name: str) -> np.ndarray:
         """Mean over the last run's steps of the force on wall ``name``, N, shape (3,).

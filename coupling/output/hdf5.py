@@ -115,7 +115,7 @@ class H5Writer:
     n_particles
         Particles per record (P); 0: no particle series.
     wall_names
-        Walls whose force is recorded every coupled step (e.g. ``scene.domain.wall_names``).
+        Walls whose force is recorded (e.g. ``scene.domain.wall_names``; see :meth:`append_walls`).
     field_shape
         Lattice shape ``(nz, ny, nx)`` of the field snapshots; None: no snapshots.
     field_dtype
@@ -380,7 +380,9 @@ class H5Writer:
         self._done("particles", step_i)
 
     def append_walls(self, step: int, time_s: float, forces_n: Mapping[str, Any]) -> None:
-        """Append the force [N] on each wall, ``{name: (3,) array}``, every coupled step.
+        """Append the force [N] on each wall, ``{name: (3,) array}``: the driver records
+        the mean over each coupled step, and in a DEM-only run the force of the DEM step
+        of each particle record.
 
         The names must be exactly ``wall_names``.
         """
