@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+import pytest
 
 from coupling.checks import bench_coupled
 from coupling.scene import scene_from_dict
@@ -90,6 +91,72 @@ def test_bench_fracture_35_runs(tmp_path):
     drifts, steady, n = bench_coupled.steady_ratios(r["coupled_over_lbm_repeats"], pairs)
     assert np.allclose(r["plain_drift_repeats"], drifts, rtol=1e-12, atol=0.0)
     assert r["steady_repeats"] == n and r["coupled_over_lbm_steady"] == steady
+    # the moving variant: its own plain steps around each repeat, and footprints re-mapped
+    # (none at rest: nothing moves 0.05 dx in 60 steps there)
+    mv = r["moving"]
+    assert len(mv["plain_lbm_step_ms_before_after"]) == 3
+    assert mv["coupled_over_lbm"] == float(np.median(mv["coupled_over_lbm_repeats"]))
+    assert r["variants"]["moving"]["remapped_particles_per_step"] > 0.0
+    assert r["variants"]["full"]["remapped_particles_per_step"] == 0.0
+    # the plain step is the coupled run's own scheme, and the roofline covers its parts
+    assert r["scheme"]["coupled"] == r["scheme"]["plain"]
+    parts = [row["part"] for row in r["roofline"]["at_rest"]]
+    assert parts[0].startswith("plain") and any(p.startswith("IMB") for p in parts)
+    assert any(p.startswith("DEM") for p in parts)  # the mesh-wall probe ran
+    targets = bench_coupled.targets(r)
+    assert targets["moving_over_lbm"] == mv["coupled_over_lbm"]
+
+
+def test_moving_variant_gives_every_particle_the_scene_speed(tmp_path):
+    """set_moving: each particle at the scene's estimated speed (the estimate of the
+    particles as loaded) along its electric force, the field at its peak."""
+    from coupling.driver import CoupledSimulation
+    from coupling.scene import particle_speed_estimate
+
+    d = bench_coupled.fracture_box_scene_dict()
+    d["particles"] = d["particles"][:20]
+    d["particles"][3]["charge_c"] = -d["particles"][3]["charge_c"]
+    moving = bench_coupled.variants(d, 3)["moving"]
+    assert moving["fields"]["electric"]["phase_rad"] == 0.5 * np.pi
+    scene = scene_from_dict(moving)
+    with CoupledSimulation(scene, tmp_path, progress=False) as sim:
+        sim.build()
+        speed = bench_coupled.set_moving(sim)
+        v = sim.dem.velocities_by_id()
+    p = sim.particles
+    expected = particle_speed_estimate(scene, zip(p.diameters_m, p.densities_kg_m3,
+                                                  p.charges_c, [0.0] * p.n))
+    assert speed == expected > 0.0
+    # along q E (E along +z here), to round-off of the normalisation, hence 1e-12
+    along = np.zeros((p.n, 3))
+    along[:, 2] = np.sign(p.charges_c) * speed
+    np.testing.assert_allclose(v, along, rtol=0.0, atol=1e-12 * speed)
+    assert v[3, 2] < 0.0 < v[0, 2]
+
+
+def test_roofline_table_sets_each_part_against_its_bound():
+    """The table's bounds from the counted bytes and flops (worked by hand here)."""
+    from coupling.checks import roofline
+
+    rows = roofline.roofline_table(
+        nodes=1000, covered_row_nodes=100, itemsize=8, scheme="two_array", plain_ms=1.0,
+        parts_ms={"lbm": 2.0, "dem": 0.5, "orchestration": 0.1}, bandwidth_gb_s=10.0,
+        peak_gflops=10.0, substeps=4,
+        dem_alone={"liggghts_us_per_dem_step": 50.0, "mesh_contact_us_per_dem_step": 20.0})
+    by = {row["part"].split()[0]: row for row in rows}
+    # plain: 1000 nodes x 360 B / 10 GB/s = 0.036 ms
+    assert by["plain"]["bound_ms"] == pytest.approx(0.036, rel=1e-12)
+    imb = by["IMB"]
+    # 900 x 360 B + 100 x 400 B over 10 GB/s; 100 x 511 flops over 10 GFLOP/s
+    assert imb["memory_bound_ms"] == pytest.approx(0.0364, rel=1e-12)
+    assert imb["flop_bound_ms"] == pytest.approx(0.00511, rel=1e-12)
+    assert imb["bound"] == "memory" and imb["fraction_of_bound"] == pytest.approx(0.0182)
+    assert imb["covered_rows_ms"] == pytest.approx(2.0 - 0.9, rel=1e-12)
+    dem = by["DEM"]
+    assert dem["bound_ms"] == pytest.approx(0.2) and dem["mesh_contact_ms"] == pytest.approx(0.08)
+    assert dem["fraction_of_bound"] == pytest.approx(0.4)
+    assert by["orchestration"]["plain_steps"] == pytest.approx(0.1)
+    assert roofline.eq14_bytes_per_node(4, "aa") == 15 * 4 * 2 + 40
 
 
 def test_steady_ratios_leave_out_repeats_where_the_machine_changed_speed():

@@ -18,27 +18,41 @@ orchestration that is the rest of the loop) for
 and the saving from switching parts off: Coulomb off (``coulomb.enabled = false``), EM
 off (no field, no Coulomb), and wall-force sampling off (measured on the run's own
 LIGGGHTS instance, ``Liggghts.run(walls="off")`` against ``"mean"``, because scenes have
-no switch for it).
+no switch for it).  The ``moving`` variant runs the full scene with every particle at the
+scene's estimated speed (:func:`coupling.scene.particle_speed_estimate` of the loaded
+particles) along its electric force, with the field at its peak so that it keeps them
+drifting (:func:`set_moving`; particles without one in seeded random directions), and so
+footprints are re-mapped as in a run (``remapped_particles_per_step``,
+``remap_step_fraction``).
 
-For every scene it reports, measured in the same process, the two performance targets set for
-``fracture_35``: the Python orchestration share of the wall time (target <= 5 %) and the
-coupled step relative to the plain LBM step of the same lattice (:class:`lbm.solver.LBMSolver`,
-same shape, periodicity, solid voxel mask of the rock, body force, dtype and tau; target
-<= 2.5x).  The plain step is timed (``max(--steps, 50)`` steps) right before and right
-after each repeat of the full variant, the pair's mean is that repeat's plain step
+For every scene it reports, measured in the same process, the performance targets set for
+``fracture_35``: the Python orchestration share of the wall time (target
+:data:`ORCHESTRATION_TARGET`) and the coupled step relative to the plain LBM step of the
+same lattice and scheme, at rest (:data:`COUPLED_OVER_LBM_TARGET`) and moving
+(:data:`MOVING_OVER_LBM_TARGET`).  The plain step is the driver's own fluid
+(``CoupledSimulation._build_fluid``: shape, periodicity, solid voxel mask of the rock, body
+force, dtype, tau and streaming scheme as the coupled run; ``scheme`` gives both).  It is
+timed (``max(--steps, 50)`` steps) right before and right after each repeat of the
+at-rest and the moving variant, the pair's mean is that repeat's plain step
 (``plain_lbm_step_ms_before_after``), and ``coupled_over_lbm`` is the median of the
-per-repeat ratios (``coupled_over_lbm_repeats``): on a shared machine whose speed drifts
-by tens of percent within minutes, a plain step timed minutes away from the coupled one
-moved the ratio between 3.1 and 6.2 over four runs of the same code, and 20 plain steps
-timed only after each repeat gave per-repeat ratios of 1.41-3.25 within one run.  The
-relative change of the plain step across each repeat is reported
-(``plain_drift_repeats``), with the median ratio of the repeats where it stayed within
-:data:`STEADY_DRIFT` (``coupled_over_lbm_steady``, None if none did), so a run taken
-while the machine changed speed shows it; the target's verdict uses every repeat.  Every
-number is the median of ``--repeats`` pairs of runs of ``--steps`` and ``3 --steps``
-coupled steps after one warm-up run (numba compilation, caches); the per-step costs are
-the differences, so that one-off setup costs (LIGGGHTS ``run 0``, the first footprint
-mapping) do not count.
+per-repeat ratios (``coupled_over_lbm_repeats``; the moving variant's under ``moving``):
+on a shared machine whose speed drifts by tens of percent within minutes, a plain step
+timed minutes away from the coupled one moved the ratio between 3.1 and 6.2 over four
+runs of the same code, and 20 plain steps timed only after each repeat gave per-repeat
+ratios of 1.41-3.25 within one run.  The relative change of the plain step across each
+repeat is reported (``plain_drift_repeats``), with the median ratio of the repeats where
+it stayed within :data:`STEADY_DRIFT` (``coupled_over_lbm_steady``, None if none did), so
+a run taken while the machine changed speed shows it; the verdicts (:func:`targets`) use
+every repeat.  One invocation reports its own medians; the acceptance number is the
+median over three invocations on the same machine.  Every number is the median of
+``--repeats`` pairs of runs of ``--steps`` and ``3 --steps`` coupled steps after one
+warm-up run (numba compilation, caches); the per-step costs are the differences, so that
+one-off setup costs (LIGGGHTS ``run 0``, the first footprint mapping) do not count.
+
+``roofline`` (:mod:`coupling.checks.roofline`) sets each part against its bound measured
+in the same process: the plain step and Eq. 14 on the covered rows against the copy
+bandwidth and the FMA rate, the DEM part against LIGGGHTS stepping alone with and
+without its mesh walls (``dem_alone``), each with the fraction of the bound reached.
 """
 
 from __future__ import annotations
@@ -59,9 +73,13 @@ from typing import Any
 from lbm.arguments import integer
 
 #: Performance targets of the fracture scene at 35 %: orchestration share of the wall time,
-#: and the coupled step over the plain LBM step.
-ORCHESTRATION_TARGET = 0.05
-COUPLED_OVER_LBM_TARGET = 2.5
+#: and the coupled step over the plain LBM step of the same scheme, with the particles at
+#: rest and moving at the scene's estimated speed.
+ORCHESTRATION_TARGET = 0.02
+COUPLED_OVER_LBM_TARGET = 2.0
+MOVING_OVER_LBM_TARGET = 2.5
+#: Seed of the moving variant's random directions (particles without an electric force).
+MOVING_SEED = 24
 #: Fewest plain LBM steps timed on each side of a repeat (~0.1 s at the fracture lattice;
 #: 20 steps, ~50 ms, sampled the machine's drifting speed too briefly).
 PLAIN_MIN_STEPS = 50
@@ -180,18 +198,73 @@ def variants(base: dict[str, Any], steps: int) -> dict[str, dict[str, Any]]:
     no_em = copy.deepcopy(no_coulomb)
     no_em.pop("fields", None)
     out["em_off"] = no_em
+    moving = copy.deepcopy(full)  # run by _time_run with moving particles (set_moving)
+    electric = moving.get("fields", {}).get("electric")
+    if electric is not None and electric.get("frequency_hz", 0.0) > 0.0:
+        electric["phase_rad"] = 0.5 * math.pi  # the field at its peak over the short run
+    out["moving"] = moving
     return out
 
 
-def _time_run(scene_dict: dict[str, Any], work: Path, wall_probe_steps: int = 0
-              ) -> dict[str, Any]:
+def set_moving(sim: Any, seed: int = MOVING_SEED) -> float:
+    """Start every particle of a built simulation at the scene's estimated speed
+    (:func:`coupling.scene.particle_speed_estimate` of the loaded particles): along its
+    electric force ``q E`` where it has one (the field's drift, which the field then keeps
+    up: the ``moving`` variant runs at the field's peak), else in a random direction
+    (seeded).  Returns that speed [m/s]."""
+    import numpy as np
+
+    from coupling.scene import particle_speed_estimate
+
+    p = sim.particles
+    speed = particle_speed_estimate(sim.scene, zip(
+        p.diameters_m.tolist(), p.densities_kg_m3.tolist(), p.charges_c.tolist(),
+        [0.0] * p.n, strict=True))
+    if not (math.isfinite(speed) and speed > 0.0):
+        raise ValueError(f"the scene's speed estimate is {speed} m/s: no moving variant")
+    d = np.random.default_rng(seed).normal(size=(p.n, 3))
+    electric = sim.scene.electric
+    if electric is not None and any(electric.amplitude_n_c):
+        drift = np.sign(p.charges_c)[:, None] * np.asarray(electric.amplitude_n_c)
+        d = np.where(np.any(drift != 0.0, axis=1)[:, None], drift, d)
+    idx = sim.dem.index_of_id(np.arange(1, p.n + 1))
+    sim.dem.velocities[idx] = speed * d / np.linalg.norm(d, axis=1)[:, None]
+    return speed
+
+
+def _count_remaps(imb: Any) -> dict[str, int]:
+    """Count the particles :meth:`lbm.imb.IMBCoupling.update_particles` re-maps (and the
+    steps it re-maps on) from now on."""
+    counts = {"remapped": 0, "remap_steps": 0, "steps": 0}
+    update = imb.update_particles
+
+    def counted(*args: Any) -> int:
+        n = update(*args)
+        counts["steps"] += 1
+        counts["remapped"] += int(n)
+        counts["remap_steps"] += int(n > 0)
+        return n
+
+    imb.update_particles = counted
+    return counts
+
+
+def _time_run(scene_dict: dict[str, Any], work: Path, wall_probe_steps: int = 0,
+              moving: bool = False, dem_probe: bool = False) -> dict[str, Any]:
     from coupling.driver import CoupledSimulation
     from coupling.scene import scene_from_dict
 
     scene = scene_from_dict(scene_dict)
     with CoupledSimulation(scene, work, progress=False, health_interval=50) as sim:
-        summary = sim.run()
-        res: dict[str, Any] = {"summary": summary}
+        res: dict[str, Any] = {}
+        sim.build()
+        if moving:
+            res["speed_m_s"] = set_moving(sim)
+        if sim.imb is not None:
+            res["remaps"] = _count_remaps(sim.imb)
+            res["covered_row_nodes"] = _covered_row_nodes(sim.imb)
+        res["summary"] = sim.run()
+        res["scheme"] = getattr(sim.fluid, "scheme", None)
         if wall_probe_steps and sim.dem is not None:
             n = wall_probe_steps
             chunk = max(1, scene.derived.dem_substeps)
@@ -202,29 +275,39 @@ def _time_run(scene_dict: dict[str, Any], work: Path, wall_probe_steps: int = 0
                     sim.dem.run(chunk, walls=mode)
                 times.setdefault(mode, []).append((time.perf_counter() - t0) / n)
             res["walls_probe_s"] = {m: min(v) for m, v in times.items()}
+        if dem_probe and sim.dem is not None and sim.dem._meshes:
+            from coupling.checks.roofline import mesh_contact_probe
+
+            res["dem_alone"] = mesh_contact_probe(sim.dem, scene.derived.dem_substeps, 10)
     return res
 
 
+def _covered_row_nodes(imb: Any) -> int | None:
+    """Nodes of the x rows that hold a covered node (``row_cov``), None if the coupling
+    has no such flags."""
+    rows = getattr(imb, "row_cov", None)
+    if rows is None:
+        return None
+    return int(rows.astype(bool).sum()) * int(imb.shape[2])
+
+
 def _plain_solver(scene_dict: dict[str, Any]) -> Any:
-    """The plain :class:`lbm.solver.LBMSolver` of a scene's lattice, compiled and warm."""
-    import numpy as np
+    """The plain :class:`lbm.solver.LBMSolver` of a scene's lattice, compiled and warm.
 
-    from coupling.scene import FractureDomain, scene_from_dict
-    from lbm.solver import LBMSolver
-    from lbm.units import LatticeUnits
+    Built by the driver itself (``CoupledSimulation._build_fluid``): the same shape,
+    periodicity, rock mask, body force, dtype, tau and streaming scheme as the coupled
+    run, so the ratio compares the coupled step with the plain step of its own scheme.
+    """
+    from coupling.driver import CoupledSimulation
+    from coupling.scene import scene_from_dict
 
-    s = scene_from_dict(scene_dict)
-    nx, ny, nz = s.derived.nodes
-    solid = None
-    if isinstance(s.domain, FractureDomain):  # the driver's rock mask (CoupledSimulation)
-        from coupling.fracture import solid_mask
-
-        solid = solid_mask(s.domain.geometry, s.lattice.dx_m, solid_layers=1)
-    units = LatticeUnits(s.lattice.dx_m, s.derived.lbm_dt_s, s.fluid.density_kg_m3)
-    g = units.to_lattice(np.asarray(s.body_force.acceleration_m_s2), "acceleration")
-    fl = LBMSolver((nz, ny, nx), s.derived.tau, periodic=s.domain.periodic, solid=solid,
-                   body_force=tuple(float(x) for x in np.asarray(g, dtype=float)),
-                   dtype=np.dtype(s.lattice.precision), mach_limit=s.lattice.mach_limit)
+    d = {k: copy.deepcopy(v) for k, v in scene_dict.items() if k not in ("particles",
+                                                                          "packing")}
+    with tempfile.TemporaryDirectory(prefix="emlbdem_plain_") as tmp:
+        # the lattice alone: the particles (a packing to load or make) play no part in it
+        sim = CoupledSimulation(scene_from_dict(d), tmp, progress=False)
+        sim._build_fluid()
+        fl = sim.fluid
     fl.step(2)  # compile / warm caches
     return fl
 
@@ -271,12 +354,52 @@ def steady_ratios(ratios: list[float], plain_pairs: list[tuple[float, float]],
     return drifts, (statistics.median(steady) if steady else None), len(steady)
 
 
+#: Variants whose step is compared with the plain step timed around each of their repeats.
+RATIO_VARIANTS = ("full", "moving")
+
+
+def ratio_block(ratios: list[float], plain_pairs: list[tuple[float, float]],
+                shares: dict[str, float]) -> dict[str, Any]:
+    """The coupled / plain fields of one variant: the median over its repeats, over its
+    steady repeats, each repeat's plain step (ms) before and after, coupled step and drift,
+    and the orchestration share of its step."""
+    plain_s = [0.5 * (a + b) for a, b in plain_pairs]
+    drifts, steady, n_steady = steady_ratios(ratios, plain_pairs)
+    return {
+        "plain_lbm_step_ms": 1e3 * statistics.median(plain_s),
+        "coupled_over_lbm": statistics.median(ratios),
+        "coupled_over_lbm_repeats": ratios,
+        "plain_lbm_step_ms_before_after": [[1e3 * a, 1e3 * b] for a, b in plain_pairs],
+        "coupled_step_ms_repeats": [r * p * 1e3 for r, p in zip(ratios, plain_s,
+                                                                 strict=True)],
+        "plain_drift_repeats": drifts,
+        "coupled_over_lbm_steady": steady,
+        "steady_repeats": n_steady,
+        "orchestration_share": shares.get("orchestration", 0.0),
+        "non_kernel_share_upper": sum(shares.get(k, 0.0)
+                                      for k in ("orchestration", "output", "health")),
+    }
+
+
+def _remaps_per_step(short: dict[str, Any], long: dict[str, Any]) -> dict[str, float]:
+    """Re-mapped particles and re-mapping steps per coupled step, long run less short."""
+    a, b = short.get("remaps"), long.get("remaps")
+    if a is None or b is None or b["steps"] == a["steps"]:
+        return {}
+    n = b["steps"] - a["steps"]
+    return {"remapped_particles_per_step": (b["remapped"] - a["remapped"]) / n,
+            "remap_step_fraction": (b["remap_steps"] - a["remap_steps"]) / n}
+
+
 def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, Any]:
-    """Per-part cost of one scene and its parts-off variants (medians over repeats).
+    """Per-part cost of one scene and its variants (medians over repeats).
 
     Each repeat runs the variant for ``steps`` and for ``3 steps`` coupled steps; the
-    per-step costs are the differences (see :func:`_steady_per_step`).
+    per-step costs are the differences (see :func:`_steady_per_step`).  The plain step
+    is timed before and after every repeat of the at-rest (``full``) and the ``moving``
+    variants; the roofline table (:mod:`coupling.checks.roofline`) is built for both.
     """
+    from coupling.checks import roofline
     from coupling.driver import scene_particles
     from coupling.scene import scene_from_dict
 
@@ -295,25 +418,31 @@ def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, An
     _time_run(warm, work / f"{name}_warm")
     plain = _plain_solver(vs["full"])
     plain_steps = max(steps, PLAIN_MIN_STEPS)
-    plain_s, plain_pairs, ratios = [], [], []
+    pairs: dict[str, list[tuple[float, float]]] = {v: [] for v in RATIO_VARIANTS}
+    ratios: dict[str, list[float]] = {v: [] for v in RATIO_VARIANTS}
+    extra: dict[str, dict[str, Any]] = {}
     for vname in vs:
-        walls, parts_runs, probes = [], [], []
+        walls, parts_runs, probes, remaps, dem_alone = [], [], [], [], []
+        moving = vname == "moving"
         for r in range(repeats):
-            if vname == "full":  # the plain step on both sides of the pair of runs
+            if vname in RATIO_VARIANTS:  # the plain step on both sides of the pair of runs
                 before = _time_plain(plain, plain_steps)
-            short = _time_run(vs[vname], work / f"{name}_{vname}_{r}_short")
+            short = _time_run(vs[vname], work / f"{name}_{vname}_{r}_short", moving=moving)
             long = _time_run(vs_long[vname], work / f"{name}_{vname}_{r}_long",
-                             wall_probe_steps=min(steps, 10) if vname == "full" else 0)
+                             wall_probe_steps=min(steps, 10) if vname == "full" else 0,
+                             moving=moving, dem_probe=vname == "full")
             wall_s, parts_s = _steady_per_step(short, long)
-            if vname == "full":
+            if vname in RATIO_VARIANTS:
                 after = _time_plain(plain, plain_steps)
-                plain_pairs.append((before, after))
-                plain_s.append(0.5 * (before + after))
-                ratios.append(wall_s / plain_s[-1])
+                pairs[vname].append((before, after))
+                ratios[vname].append(wall_s / (0.5 * (before + after)))
             walls.append(wall_s)
             parts_runs.append(parts_s)
+            remaps.append(_remaps_per_step(short, long))
             if "walls_probe_s" in long:
                 probes.append(long["walls_probe_s"])
+            if "dem_alone" in long:
+                dem_alone.append(long["dem_alone"])
         parts = sorted({k for p in parts_runs for k in p})
         per_step = {k: 1e3 * statistics.median(p.get(k, 0.0) for p in parts_runs)
                     for k in parts}
@@ -324,6 +453,10 @@ def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, An
             "parts_ms_per_step": per_step,
             "parts_share": {k: v / (1e3 * wall) for k, v in per_step.items()},
         }
+        for key in sorted({k for m in remaps for k in m}):
+            entry[key] = statistics.median(m[key] for m in remaps if key in m)
+        if moving:
+            entry["speed_m_s"] = long["speed_m_s"]
         if probes:
             mean = statistics.median(p["mean"] for p in probes)
             off = statistics.median(p["off"] for p in probes)
@@ -333,28 +466,53 @@ def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, An
                 "saving_pct_of_step": 100.0 * (mean - off) / wall,
                 "how": "same LIGGGHTS instance after the run: Liggghts.run(substeps, "
                        "walls='mean' | 'off'); scenes have no switch for it"}
+        if dem_alone:
+            extra["dem_alone"] = {k: statistics.median(d[k] for d in dem_alone)
+                                  for k in dem_alone[0]}
+        extra.setdefault("covered_row_nodes", {})[vname] = long.get("covered_row_nodes")
+        extra["scheme"] = long.get("scheme")
         result["variants"][vname] = entry
     full_ms = result["variants"]["full"]["step_ms"]
     for vname, entry in result["variants"].items():
-        if vname != "full":
+        if vname == "moving":
+            entry["extra_over_at_rest_ms_per_step"] = entry["step_ms"] - full_ms
+        elif vname != "full":
             entry["saving_ms_per_step"] = full_ms - entry["step_ms"]
             entry["saving_pct"] = 100.0 * (full_ms - entry["step_ms"]) / full_ms
-    full = result["variants"]["full"]
-    shares = full["parts_share"]
-    result["plain_lbm_step_ms"] = 1e3 * statistics.median(plain_s)
-    result["coupled_over_lbm"] = statistics.median(ratios)
-    result["coupled_over_lbm_repeats"] = ratios
-    result["plain_lbm_step_ms_before_after"] = [[1e3 * a, 1e3 * b] for a, b in plain_pairs]
-    result["coupled_step_ms_repeats"] = [r * p * 1e3 for r, p in zip(ratios, plain_s,
-                                                                     strict=True)]
-    drifts, steady, n_steady = steady_ratios(ratios, plain_pairs)
-    result["plain_drift_repeats"] = drifts
-    result["coupled_over_lbm_steady"] = steady
-    result["steady_repeats"] = n_steady
-    result["orchestration_share"] = shares.get("orchestration", 0.0)
-    result["non_kernel_share_upper"] = sum(shares.get(k, 0.0)
-                                           for k in ("orchestration", "output", "health"))
+    # at rest: the fields at the top level; moving: the same fields under "moving"
+    result.update(ratio_block(ratios["full"], pairs["full"],
+                              result["variants"]["full"]["parts_share"]))
+    result["moving"] = ratio_block(ratios["moving"], pairs["moving"],
+                                   result["variants"]["moving"]["parts_share"])
+    result["moving"]["speed_m_s"] = result["variants"]["moving"]["speed_m_s"]
+    result["scheme"] = {"coupled": extra.get("scheme"), "plain": plain.scheme}
+    result["roofline"] = _roofline(scene, plain, result, extra, roofline)
     return result
+
+
+def _roofline(scene: Any, plain: Any, result: dict[str, Any], extra: dict[str, Any],
+              roofline: Any) -> dict[str, Any]:
+    """The roofline tables of the at-rest and moving variants, with the bounds used."""
+    nz, ny, nx = plain.shape
+    bandwidth = roofline.copy_bandwidth((nz, ny, nx), plain.dtype)
+    peak = roofline.fma_peak()
+    out: dict[str, Any] = {"copy_bandwidth_gb_s": bandwidth, "fma_peak_gflops": peak,
+                           "dem_alone": extra.get("dem_alone"),
+                           "eq14_flops_per_covered_row_node": roofline.EQ14_FLOPS_PER_NODE,
+                           "eq14_bytes_per_covered_row_node": roofline.eq14_bytes_per_node(
+                               plain.dtype.itemsize, plain.scheme),
+                           "plain_bytes_per_node": roofline.population_bytes(
+                               plain.dtype.itemsize, plain.scheme)}
+    for vname, key in (("full", "at_rest"), ("moving", "moving")):
+        block = result if vname == "full" else result["moving"]
+        out[key] = roofline.roofline_table(
+            nodes=nx * ny * nz, covered_row_nodes=extra["covered_row_nodes"].get(vname),
+            itemsize=plain.dtype.itemsize, scheme=plain.scheme,
+            plain_ms=block["plain_lbm_step_ms"],
+            parts_ms=result["variants"][vname]["parts_ms_per_step"],
+            bandwidth_gb_s=bandwidth, peak_gflops=peak,
+            substeps=scene.derived.dem_substeps, dem_alone=extra.get("dem_alone"))
+    return out
 
 
 def machine_info() -> dict[str, Any]:
@@ -383,32 +541,51 @@ def run_bench(scenes: list[str], steps: int, repeats: int) -> dict[str, Any]:
             out["scenes"][name] = bench_scene(name, steps, repeats, work)
     for tname in TARGET_SCENES:
         frac = out["scenes"].get(tname)
-        if frac is None:
-            continue
-        out[f"targets_{tname}"] = {
-            "orchestration_share": frac["orchestration_share"],
-            "orchestration_target": ORCHESTRATION_TARGET,
-            "orchestration_met": frac["orchestration_share"] <= ORCHESTRATION_TARGET,
-            "coupled_over_lbm": frac["coupled_over_lbm"],
-            "coupled_over_lbm_target": COUPLED_OVER_LBM_TARGET,
-            "coupled_over_lbm_met": frac["coupled_over_lbm"] <= COUPLED_OVER_LBM_TARGET,
-            # the same median over the repeats whose plain step held still (STEADY_DRIFT):
-            # a machine whose speed changes within a repeat makes that repeat's ratio
-            # meaningless, in either direction; the verdict above uses every repeat
-            "coupled_over_lbm_steady": frac["coupled_over_lbm_steady"],
-            "steady_repeats": frac["steady_repeats"],
-            "repeats": frac["repeats"],
-            "plain_lbm_step_ms": frac["plain_lbm_step_ms"],
-            "plain_drift_max": max(frac["plain_drift_repeats"]),
-            "slowest_parts_ms_per_step": dict(sorted(
-                frac["variants"]["full"]["parts_ms_per_step"].items(),
-                key=lambda kv: -kv[1])[:3]),
-        }
+        if frac is not None:
+            out[f"targets_{tname}"] = targets(frac)
     out["machine"]["load_average_1min_end"] = os.getloadavg()[0]
     from lbm.threadlayer import current_layer
 
     out["machine"]["threading_layer"] = current_layer()  # chosen at the first kernel
     return out
+
+
+def targets(r: dict[str, Any]) -> dict[str, Any]:
+    """One invocation's verdicts against the targets (:data:`COUPLED_OVER_LBM_TARGET` at
+    rest, :data:`MOVING_OVER_LBM_TARGET` moving, :data:`ORCHESTRATION_TARGET`) from a
+    scene's result.  The acceptance number is the median of ``coupled_over_lbm`` (and of
+    ``moving_over_lbm``) over three invocations on the same machine; the verdicts here use
+    every repeat of this one, and the ``_steady`` medians the repeats whose plain step held
+    still (:data:`STEADY_DRIFT`): a machine whose speed changes within a repeat makes that
+    repeat's ratio meaningless, in either direction."""
+    mv = r["moving"]
+    orchestration = max(r["orchestration_share"], mv["orchestration_share"])
+    return {
+        "scheme": r["scheme"],
+        "coupled_over_lbm": r["coupled_over_lbm"],
+        "coupled_over_lbm_target": COUPLED_OVER_LBM_TARGET,
+        "coupled_over_lbm_met": r["coupled_over_lbm"] <= COUPLED_OVER_LBM_TARGET,
+        "coupled_over_lbm_steady": r["coupled_over_lbm_steady"],
+        "steady_repeats": r["steady_repeats"],
+        "moving_over_lbm": mv["coupled_over_lbm"],
+        "moving_over_lbm_target": MOVING_OVER_LBM_TARGET,
+        "moving_over_lbm_met": mv["coupled_over_lbm"] <= MOVING_OVER_LBM_TARGET,
+        "moving_over_lbm_steady": mv["coupled_over_lbm_steady"],
+        "moving_steady_repeats": mv["steady_repeats"],
+        "orchestration_share": r["orchestration_share"],
+        "moving_orchestration_share": mv["orchestration_share"],
+        "orchestration_target": ORCHESTRATION_TARGET,
+        "orchestration_met": orchestration <= ORCHESTRATION_TARGET,
+        "repeats": r["repeats"],
+        "plain_lbm_step_ms": r["plain_lbm_step_ms"],
+        "plain_drift_max": max(r["plain_drift_repeats"] + mv["plain_drift_repeats"]),
+        "slowest_parts_ms_per_step": dict(sorted(
+            r["variants"]["full"]["parts_ms_per_step"].items(),
+            key=lambda kv: -kv[1])[:3]),
+        "moving_slowest_parts_ms_per_step": dict(sorted(
+            r["variants"]["moving"]["parts_ms_per_step"].items(),
+            key=lambda kv: -kv[1])[:3]),
+    }
 
 
 def _check_args(args: argparse.Namespace) -> list[str]:
@@ -422,10 +599,20 @@ def _check_args(args: argparse.Namespace) -> list[str]:
     return scenes
 
 
+def _ratio_line(label: str, r: dict[str, Any]) -> str:
+    steady = r["coupled_over_lbm_steady"]
+    steady_s = "none" if steady is None else f"{steady:.2f}x"
+    return (f"  {label}: plain LBM {r['plain_lbm_step_ms']:.2f} ms/step; coupled/LBM "
+            f"{r['coupled_over_lbm']:.2f}x (steady repeats {r['steady_repeats']}"
+            f"/{len(r['coupled_over_lbm_repeats'])}: {steady_s}); orchestration "
+            f"{100 * r['orchestration_share']:.1f} %")
+
+
 def _text(result: dict[str, Any]) -> str:
     lines = []
     for name, r in result["scenes"].items():
-        lines.append(f"{name}: {r['description']}")
+        lines.append(f"{name}: {r['description']} (scheme: coupled "
+                     f"{r['scheme']['coupled']}, plain {r['scheme']['plain']})")
         for vname, v in r["variants"].items():
             parts = ", ".join(f"{k} {ms:.2f}" for k, ms in v["parts_ms_per_step"].items())
             save = f"  (saves {v['saving_pct']:.1f} %)" if "saving_pct" in v else ""
@@ -434,12 +621,19 @@ def _text(result: dict[str, Any]) -> str:
             w = r["wall_sampling"]
             lines.append(f"  wall sampling: {w['saving_ms_per_step']:.3f} ms/step "
                          f"({w['saving_pct_of_step']:.1f} %)")
-        steady = r["coupled_over_lbm_steady"]
-        steady_s = "none" if steady is None else f"{steady:.2f}x"
-        lines.append(f"  plain LBM {r['plain_lbm_step_ms']:.2f} ms/step; coupled/LBM "
-                     f"{r['coupled_over_lbm']:.2f}x (steady repeats {r['steady_repeats']}"
-                     f"/{r['repeats']}: {steady_s}); orchestration "
-                     f"{100 * r['orchestration_share']:.1f} %")
+        lines.append(_ratio_line("at rest", r))
+        lines.append(_ratio_line(f"moving at {r['moving']['speed_m_s']:.3g} m/s",
+                                 r["moving"]))
+        roof = r["roofline"]
+        lines.append(f"  roofline (copy bound {roof['copy_bandwidth_gb_s']:.1f} GB/s, FMA "
+                     f"peak {roof['fma_peak_gflops']:.1f} GFLOP/s; fraction = bound / time):")
+        for key in ("at_rest", "moving"):
+            for row in roof[key]:
+                frac = row["fraction_of_bound"]
+                frac_s = "" if frac is None else (f", {row['bound']} bound "
+                                                  f"{row['bound_ms']:.3f} ms, {frac:.2f}")
+                lines.append(f"    {key:<8s}{row['part']:<62s} {row['ms']:7.3f} ms "
+                             f"({row['plain_steps']:.2f} plain){frac_s}")
     return "\n".join(lines)
 
 

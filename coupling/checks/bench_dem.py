@@ -1,15 +1,17 @@
-"""``emlbdem bench dem [--json] [--particles 1000,10000] [--repeats R]``: the DEM-only driver
-against LIGGGHTS alone on the same deck.
+"""``emlbdem bench dem [--json] [--particles 1000,10000] [--intervals 10,100] [--repeats R]``:
+the DEM-only driver against LIGGGHTS alone on the same deck.
 
-For each particle count it builds a DEM-only scene (:func:`scene_dict`: a closed box of
-quartz-like spheres, d = 1 mm, on a simple cubic arrangement of pitch 1.2 d, each moving
-at :data:`SPEED_M_S` in a seeded random direction, so that they collide with each other
-and with the six plane walls; the default output intervals) and times, in alternating
-repeats in one process:
+For each particle count and particle record interval it builds a DEM-only scene
+(:func:`scene_dict`: a closed box of quartz-like spheres, d = 1 mm, on a simple cubic
+arrangement of pitch 1.2 d, each moving at :data:`SPEED_M_S` in a seeded random
+direction, so that they collide with each other and with the six plane walls; records
+every ``--intervals`` DEM steps, 10 being the scene default) and times, in alternating
+repeats in one process, in wall-clock and in process CPU time:
 
 * ``driver``: :meth:`coupling.driver.CoupledSimulation.run` of the scene, as
-  ``emlbdem run`` runs it (records, health checks, HDF5 file); its
-  :attr:`~coupling.driver.RunSummary.wall_s` (the stepping loop) per DEM step;
+  ``emlbdem run`` runs it (records, health checks, HDF5 file), from its outputs opened
+  to its return: the stepping loop and the writing of the records still buffered at the
+  end (:func:`_time_driver`);
 * ``liggghts``: LIGGGHTS alone on the same deck: a second instance built by the driver
   from the same scene (same deck, variables, particles, velocities, neighbour skin), its
   wall-sampling compute removed, advanced by the same number of steps in one
@@ -17,8 +19,12 @@ repeats in one process:
 
 Both start from the same state and integrate the same steps, so their final particle
 states agree (``final_state_max_diff_m``, bitwise 0 when the driver's chunks of
-``run n pre no post no`` reproduce the single run).  ``ratio`` is the median of the
-per-repeat ratios driver / LIGGGHTS; the target is :data:`RATIO_TARGET`.
+``run n pre no post no`` reproduce the single run).  ``ratio`` (``ratio_cpu``) is the
+median of the per-repeat ratios driver / LIGGGHTS of wall (CPU) time; the target is
+:data:`RATIO_TARGET`.  The CPU-time ratio is the one to read on a shared machine, where
+the wall clock also counts the time other processes hold the core.  The record interval
+matters: each record of 1000 spheres is about 100 kB through h5py, and LIGGGHTS' own
+caches refill after the Python work between passes.
 """
 
 from __future__ import annotations
@@ -46,8 +52,9 @@ DT_S = 2e-6
 #: Sphere diameter [m] and the pitch of their arrangement, in diameters.
 DIAMETER_M = 1e-3
 PITCH_D = 1.2
-#: DEM steps timed per run, by particle count (about 0.2-0.5 s of LIGGGHTS each).
-DEFAULT_STEPS = {1000: 2000, 10000: 200}
+#: DEM steps timed per run, by particle count (about 0.2 s of LIGGGHTS each on a quiet
+#: core; 2000 steps of 1000 spheres left the final HDF5 flush a fifth of the window).
+DEFAULT_STEPS = {1000: 4000, 10000: 400}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -55,10 +62,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--particles", default="1000,10000",
                         help="comma-separated particle counts (default 1000,10000)")
     parser.add_argument("--steps", type=int, default=None,
-                        help="DEM steps per timed run (default: 2000 for 1000 spheres, "
-                             "200 for 10000, 2e6 / n otherwise)")
+                        help="DEM steps per timed run (default: 4000 for 1000 spheres, "
+                             "400 for 10000, 4e6 / n otherwise)")
+    parser.add_argument("--intervals", default="10,100",
+                        help="comma-separated particle record intervals in DEM steps "
+                             "(default 10,100: the scene default and a sparser one)")
     parser.add_argument("--repeats", type=int, default=5,
-                        help="timed pairs of runs per count; medians are reported (default 5)")
+                        help="timed pairs of runs per case; medians are reported (default 5)")
 
 
 def scene_dict(n_particles: int, steps: int, seed: int = 1,
@@ -144,17 +154,21 @@ def _time_alone(scene: Any, work: Path) -> dict[str, Any]:
         return {"wall": wall / n, "cpu": cpu / n, "pos": dem.positions_by_id()}
 
 
-def bench_count(n_particles: int, steps: int, repeats: int, work: Path) -> dict[str, Any]:
-    """Driver and LIGGGHTS alone for one particle count, ``repeats`` alternating pairs."""
+def bench_count(n_particles: int, steps: int, repeats: int, work: Path,
+                particles_interval: int = 10) -> dict[str, Any]:
+    """Driver and LIGGGHTS alone for one particle count and record interval, ``repeats``
+    alternating pairs."""
     from coupling.scene import scene_from_dict
 
-    scene = scene_from_dict(scene_dict(n_particles, steps))
+    scene = scene_from_dict(scene_dict(n_particles, steps,
+                                       particles_interval=particles_interval))
+    tag = f"{n_particles}_{particles_interval}"
     runs: dict[str, list[dict[str, Any]]] = {"driver": [], "liggghts": []}
     for r in range(repeats):
         order = ("driver", "liggghts") if r % 2 == 0 else ("liggghts", "driver")
         for which in order:
             timer = _time_driver if which == "driver" else _time_alone
-            runs[which].append(timer(scene, work / f"{n_particles}_{which}_{r}"))
+            runs[which].append(timer(scene, work / f"{tag}_{which}_{r}"))
     drv, lig = runs["driver"], runs["liggghts"]
     ratios = [d["wall"] / a["wall"] for d, a in zip(drv, lig, strict=True)]
     ratios_cpu = [d["cpu"] / a["cpu"] for d, a in zip(drv, lig, strict=True)]
@@ -189,54 +203,64 @@ def bench_count(n_particles: int, steps: int, repeats: int, work: Path) -> dict[
 def _steps_for(n: int, steps: int | None) -> int:
     if steps is not None:
         return steps
-    return DEFAULT_STEPS.get(n, max(20, round(2e6 / n)))
+    return DEFAULT_STEPS.get(n, max(20, round(4e6 / n)))
 
 
-def run_bench(counts: list[int], steps: int | None, repeats: int) -> dict[str, Any]:
-    """Run the benchmark; returns the JSON-ready result."""
+def run_bench(counts: list[int], intervals: list[int], steps: int | None,
+              repeats: int) -> dict[str, Any]:
+    """Run the benchmark; returns the JSON-ready result (``cases`` keyed
+    ``"<particles>@<particles_interval>"``)."""
     from coupling.checks.bench_coupled import machine_info
 
     out: dict[str, Any] = {"benchmark": "dem", "machine": machine_info(),
                            "method": "medians over alternating repeats of the driver's run "
-                                     "and one `run N` of the same deck; ratio = median of "
-                                     "the per-repeat ratios", "cases": {}}
+                                     "(outputs open to return) and one `run N` of the same "
+                                     "deck; ratio = median of the per-repeat ratios",
+                           "cases": {}}
     with tempfile.TemporaryDirectory(prefix="emlbdem_bench_dem_") as tmp:
         for n in counts:
-            out["cases"][str(n)] = bench_count(n, _steps_for(n, steps), repeats, Path(tmp))
+            for interval in intervals:
+                out["cases"][f"{n}@{interval}"] = bench_count(
+                    n, _steps_for(n, steps), repeats, Path(tmp), particles_interval=interval)
     return out
 
 
-def _check_args(args: argparse.Namespace) -> list[int]:
+def _counts(name: str, text: str) -> list[int]:
+    try:
+        values = [int(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        values = []
+    if not values or min(values) < 1:
+        raise ValueError(f"{name} must be comma-separated integers >= 1, got {text!r}")
+    return values
+
+
+def _check_args(args: argparse.Namespace) -> tuple[list[int], list[int]]:
     integer("--repeats", args.repeats, ge=1)
     if args.steps is not None:
         integer("--steps", args.steps, ge=1)
-    try:
-        counts = [int(x) for x in args.particles.split(",") if x.strip()]
-    except ValueError:
-        counts = []
-    if not counts or min(counts) < 1:
-        raise ValueError(f"--particles must be comma-separated counts >= 1, got "
-                         f"{args.particles!r}")
-    return counts
+    return _counts("--particles", args.particles), _counts("--intervals", args.intervals)
 
 
 def _text(result: dict[str, Any]) -> str:
     lines = []
     for case in result["cases"].values():
-        lines.append(f"{case['particles']} spheres, {case['steps']} DEM steps: driver "
+        lines.append(f"{case['particles']} spheres, records every "
+                     f"{case['particles_interval']} of {case['steps']} DEM steps: driver "
                      f"{case['driver_us_per_step']:.1f} us/step, LIGGGHTS alone "
                      f"{case['liggghts_us_per_step']:.1f} us/step, ratio "
-                     f"{case['ratio']:.3f} (target <= {case['ratio_target']:g}); final "
-                     f"states differ by {case['final_state_max_diff_m']:.3g} m")
+                     f"{case['ratio']:.3f} (CPU time {case['ratio_cpu']:.3f}; target <= "
+                     f"{case['ratio_target']:g}); final states differ by "
+                     f"{case['final_state_max_diff_m']:.3g} m")
     return "\n".join(lines)
 
 
 def main(args: argparse.Namespace) -> int:
     try:
-        counts = _check_args(args)
+        counts, intervals = _check_args(args)
     except (TypeError, ValueError) as exc:
         print(f"emlbdem bench dem: {exc}", file=sys.stderr)
         return 2
-    result = run_bench(counts, args.steps, args.repeats)
+    result = run_bench(counts, intervals, args.steps, args.repeats)
     print(json.dumps(result, indent=2) if args.json else _text(result))
     return 0
