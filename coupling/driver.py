@@ -11,7 +11,7 @@ One coupled step of length ``dt_LBM = N dt_DEM`` (Derived.dem_substeps = N):
 4. inject hydrodynamic + electromagnetic force and torque into LIGGGHTS as per-atom
    external forces (``fix couple/lb/onetoone``, exact impulse) and run the DEM substeps.
    A DEM-only scene runs the steps up to its next record, checkpoint or EM update as one
-   LIGGGHTS ``run N`` (:meth:`CoupledSimulation._dem_only_steps`).
+   LIGGGHTS ``run N`` (:mod:`coupling.dem_only`).
 
 Only the parts a scene needs are built: no lattice without a fluid, no IMB without
 particles, no EM object without a charge and a field (or Coulomb/Biot-Savart between
@@ -165,6 +165,7 @@ class CoupledSimulation:
         self._em_force_time = -math.inf
         self._hydro_force = np.zeros((self.particles.n, 3))
         self._hydro_torque = np.zeros((self.particles.n, 3))
+        self._walls: Any = None  # DEM-only: coupling.dem_only.WallRecorder
         self._last_good: dict[str, Any] | None = None
         #: The buffer the first fluid step after a good health check writes into instead
         #: of the one holding the good state (:meth:`_remember_good`).
@@ -480,13 +481,13 @@ class CoupledSimulation:
         return [k] * (n // k)
 
     def _pass_steps(self) -> int:
-        """Steps of the next loop pass: 1, DEM-only up to the next record or EM update."""
+        """Steps of the next loop pass: 1, DEM-only :func:`coupling.dem_only.pass_steps`."""
         if self.scene.fluid.enabled:
             return 1
-        out = self.scene.output
-        period = math.gcd(out.particles_interval, out.checkpoint_interval,
-                          self.em_interval if self.em is not None else 0)
-        return min(period - self.step % period, self.n_steps - self.step)
+        from coupling.dem_only import pass_steps
+
+        em = self.em_interval if self.em is not None else None
+        return pass_steps(self.step, self.n_steps, self.scene.output, em)
 
     def _dem_step(self, t_start: float, steps: int = 1) -> dict[str, np.ndarray]:
         """Steps 3-4: EM forces, injection, DEM substeps; returns the walls' mean forces."""
@@ -513,18 +514,17 @@ class CoupledSimulation:
         return {w: v / total for w, v in wall_sum.items()}
 
     def _dem_only_steps(self, steps: int) -> dict[str, np.ndarray]:
-        """``steps`` DEM steps in one ``run``, the EM force set on multiples of ``em_interval``;
-        the walls (the force of the last step) read only when it ends on a record."""
+        """``steps`` DEM steps as one run (:mod:`coupling.dem_only`); the walls to record."""
         if self.em is not None and (self.step % self.em_interval == 0
                                     or self._em_force_time == -math.inf):
             force = self._em_forces(self.step * self.step_dt_s)
             self._timed("dem", self.dem.set_external, force, self._hydro_torque)
-        t0 = time.perf_counter()
-        self.dem.run(steps, walls="off")
+        if self._walls is None:
+            from coupling.dem_only import WallRecorder
+
+            self._walls = WallRecorder(self.dem)
         record = (self.step + steps) % self.scene.output.particles_interval == 0
-        walls = self.dem.wall_forces() if record else {}
-        self.timings["dem"] += time.perf_counter() - t0
-        return walls
+        return self._timed("dem", self._walls.run, steps, record)
 
     # ------------------------------------------------------------------ health
     def _health(self) -> str | None:

@@ -260,32 +260,39 @@ def test_wall_impulse_balances_the_particle_momentum(tmp_path):
     near the wall load it.  The EM impulse is injected exactly (sum over steps of
     q E(t_n) dt); Coulomb is off (pair forces would cancel anyway), so the impulse the two
     mesh walls took equals the EM impulse minus the particles' final momentum (they start
-    at rest): this checks the sign, magnitude and per-step bookkeeping of the wall forces.
+    at rest): this checks the sign, magnitude and bookkeeping of the wall forces.  A
+    DEM-only run records each mesh wall's mean force over the steps since the previous
+    record (coupling.dem_only), here every 100 steps.
     """
-    steps, e0 = 500, 1e11
+    steps, e0, every = 500, 1e11, 100
     d = dem_only_dict(steps, phase_rad=-0.5 * math.pi)
     d["fields"]["electric"]["amplitude_n_c"] = [0.0, 0.0, e0]
     d["coulomb"]["enabled"] = False
-    d["output"]["particles_interval"] = 100
+    d["output"]["particles_interval"] = every
     with CoupledSimulation(scene_from_dict(d), tmp_path, progress=False) as sim:
         sim.run()
         vel = sim.dem.velocities_by_id()
         mass = sim.dem.rmass_by_id()
+        last = sim.dem.wall_forces()  # the force on each wall at the last step
     t = np.arange(steps) * DT_DEM
     em_impulse_z = sim.particles.n * 1e-15 * np.sum(
         e0 * np.sin(2 * np.pi * 50.0 * t - 0.5 * np.pi)) * DT_DEM
     momentum = (mass[:, None] * vel).sum(axis=0)
     with h5py.File(tmp_path / "results.h5", "r") as h5:
         lower, upper = _wall_series(h5, "lower"), _wall_series(h5, "upper")
-    assert lower.shape == (steps, 3) and upper.shape == (steps, 3)
-    wall_impulse = (lower + upper).sum(axis=0) * DT_DEM
+        np.testing.assert_array_equal(h5["walls/step"], np.arange(every, steps + 1, every))
+    assert lower.shape == (steps // every, 3) and upper.shape == (steps // every, 3)
+    wall_impulse = (lower + upper).sum(axis=0) * every * DT_DEM  # rows: means over 100 steps
     assert wall_impulse[2] < -0.01 * abs(em_impulse_z)  # the lower wall took real load
     assert lower[:, 2].sum() < 0.0  # pushed down: the force on the lower wall points -z
     # Velocity Verlet weighs the wall force of the first and last step by 1/2, the
-    # recorded per-step forces by 1: the sums differ by at most dt max|F| (plus round-off)
-    tol = DT_DEM * float(np.abs(lower + upper).max()) + 1e-12 * abs(em_impulse_z)
+    # recorded steps by 1: the particles took dt (sum_n F_n - F_N / 2) from the walls
+    # (F_0 = 0: no contact at the start).  What is left is round-off of sums over 500
+    # steps and 301 particles (~1e-13 relative), hence 1e-10 of the EM impulse.
+    verlet = wall_impulse - 0.5 * DT_DEM * (last["lower"] + last["upper"])
     expected = np.array([0.0, 0.0, em_impulse_z]) - momentum
-    assert np.all(np.abs(wall_impulse - expected) <= tol), (wall_impulse, expected, tol)
+    tol = 1e-10 * abs(em_impulse_z)
+    assert np.all(np.abs(verlet - expected) <= tol), (verlet, expected, tol)
 
 
 def _wall_series(h5: h5py.File, name: str) -> np.ndarray:

@@ -275,7 +275,7 @@ def _time_run(scene_dict: dict[str, Any], work: Path, wall_probe_steps: int = 0,
                     sim.dem.run(chunk, walls=mode)
                 times.setdefault(mode, []).append((time.perf_counter() - t0) / n)
             res["walls_probe_s"] = {m: min(v) for m, v in times.items()}
-        if dem_probe and sim.dem is not None and sim.dem._meshes:
+        if dem_probe and sim.dem is not None and sim.dem.mesh_walls:
             from coupling.checks.roofline import mesh_contact_probe
 
             res["dem_alone"] = mesh_contact_probe(sim.dem, scene.derived.dem_substeps, 10)

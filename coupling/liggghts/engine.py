@@ -695,6 +695,16 @@ class Liggghts:
         """Declared wall names (plane walls first)."""
         return tuple(self._planes + self._meshes)
 
+    @property
+    def plane_walls(self) -> tuple[str, ...]:
+        """Declared plane walls (``wall/gran ... primitive`` fix IDs)."""
+        return tuple(self._planes)
+
+    @property
+    def mesh_walls(self) -> tuple[str, ...]:
+        """Declared mesh walls (``fix mesh/surface/stress`` IDs)."""
+        return tuple(self._meshes)
+
     def _check_wall(self, name: str) -> None:
         if name not in self._planes and name not in self._meshes:
             raise KeyError(f"unknown wall {name!r}; known walls: {list(self.walls)} "

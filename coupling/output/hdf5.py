@@ -381,8 +381,8 @@ class H5Writer:
 
     def append_walls(self, step: int, time_s: float, forces_n: Mapping[str, Any]) -> None:
         """Append the force [N] on each wall, ``{name: (3,) array}``: the driver records
-        the mean over each coupled step, and in a DEM-only run the force of the DEM step
-        of each particle record.
+        the mean over each coupled step, in a DEM-only run one row per particle record
+        (:mod:`coupling.dem_only`).
 
         The names must be exactly ``wall_names``.
         """
