@@ -275,10 +275,11 @@ def _time_run(scene_dict: dict[str, Any], work: Path, wall_probe_steps: int = 0,
                     sim.dem.run(chunk, walls=mode)
                 times.setdefault(mode, []).append((time.perf_counter() - t0) / n)
             res["walls_probe_s"] = {m: min(v) for m, v in times.items()}
-        if dem_probe and sim.dem is not None and sim.dem.mesh_walls:
+        if dem_probe and sim.dem is not None:
             from coupling.checks.roofline import mesh_contact_probe
 
-            res["dem_alone"] = mesh_contact_probe(sim.dem, scene.derived.dem_substeps, 10)
+            res["dem_alone"] = mesh_contact_probe(sim.dem, scene.derived.dem_substeps, 10,
+                                                  "walls" if sim.dem.mesh_walls else None)
     return res
 
 
@@ -467,7 +468,8 @@ def bench_scene(name: str, steps: int, repeats: int, work: Path) -> dict[str, An
                 "how": "same LIGGGHTS instance after the run: Liggghts.run(substeps, "
                        "walls='mean' | 'off'); scenes have no switch for it"}
         if dem_alone:
-            extra["dem_alone"] = {k: statistics.median(d[k] for d in dem_alone)
+            extra["dem_alone"] = {k: None if dem_alone[0][k] is None else
+                                  statistics.median(d[k] for d in dem_alone)
                                   for k in dem_alone[0]}
         extra.setdefault("covered_row_nodes", {})[vname] = long.get("covered_row_nodes")
         extra["scheme"] = long.get("scheme")

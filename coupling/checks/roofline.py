@@ -115,12 +115,12 @@ def copy_bandwidth(shape: tuple[int, int, int], dtype: Any, steps: int = 20,
 
 
 def mesh_contact_probe(dem: Any, substeps: int, chunks: int,
-                       wall_fix: str = "walls") -> dict[str, float]:
+                       wall_fix: str | None = "walls") -> dict[str, float | None]:
     """LIGGGHTS alone per DEM step [us], with its mesh walls and without them.
 
     Times ``chunks`` runs of ``substeps`` steps (``walls="off"``), then removes the
-    deck's ``wall/gran`` mesh fix ``wall_fix`` and times them again.  Destructive: call
-    it last on an instance.
+    deck's ``wall/gran`` mesh fix ``wall_fix`` and times them again (``None``: no mesh
+    walls, the first timing only).  Destructive: call it last on an instance.
     """
     def per_step() -> float:
         dem.run(substeps, walls="off")  # set up after the previous command
@@ -130,6 +130,10 @@ def mesh_contact_probe(dem: Any, substeps: int, chunks: int,
         return 1e6 * (time.perf_counter() - t0) / (chunks * substeps)
 
     with_walls = min(per_step(), per_step())
+    if wall_fix is None:
+        return {"liggghts_us_per_dem_step": with_walls,
+                "liggghts_us_per_dem_step_without_mesh_walls": None,
+                "mesh_contact_us_per_dem_step": None}
     dem.command(f"unfix {wall_fix}")
     without = min(per_step(), per_step())
     return {"liggghts_us_per_dem_step": with_walls,
@@ -185,7 +189,8 @@ def roofline_table(*, nodes: int, covered_row_nodes: int | None, itemsize: int,
     dem_ms = parts_ms.get("dem", 0.0)
     if dem_alone is not None and dem_ms > 0.0:
         alone = substeps * dem_alone["liggghts_us_per_dem_step"] * 1e-3
-        mesh = substeps * dem_alone["mesh_contact_us_per_dem_step"] * 1e-3
+        mesh_us = dem_alone["mesh_contact_us_per_dem_step"]
+        mesh = None if mesh_us is None else substeps * mesh_us * 1e-3
         rows.append({"part": "DEM (LIGGGHTS, injection, wall sampling)", "ms": dem_ms,
                      "bound": "LIGGGHTS alone", "bound_ms": alone,
                      "mesh_contact_ms": mesh, "fraction_of_bound": alone / dem_ms})
