@@ -85,12 +85,12 @@ def run_simulation(sim: Any, resume_from: str | Path | None = None) -> RunSummar
             sim._remember_good()
             sim.timings["health"] += time.perf_counter() - t0
             while sim.step < sim.n_steps and not stop.requested:
-                sim._coupled_step(h5, vtk)
+                steps = sim._coupled_step(h5, vtk)
                 if bar is not None:
-                    bar.update(1)
-                    if sim.step % 20 == 0:
+                    bar.update(steps)
+                    if sim.step // 20 != (sim.step - steps) // 20:
                         bar.set_postfix_str(f"t={sim.step * sim.step_dt_s:.4g} s")
-                if hook is not None and hook[0] == sim.step:
+                if hook is not None and sim.step - steps < hook[0] <= sim.step:
                     run_step_hook(sim.dem, hook[1])
                 if schedule.enabled and sim.step < sim.n_steps and schedule.due(sim.step):
                     checkpointing.checkpoint(sim, h5, schedule)

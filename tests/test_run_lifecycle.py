@@ -414,8 +414,11 @@ def test_fracture_with_wall_contacts_killed_and_resumed_is_bitwise(tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     with open_results(a / "results.h5") as f:
         lower = f["walls/lower"][...]
+        wall_steps = f["walls/step"][...]
+    # DEM-only walls are recorded with the particles: each record is the mean force over
+    # the 10 steps up to it, so the records at steps 420-450 show contact in 411-450
     touching = np.abs(lower).sum(axis=1) > 0
-    assert touching[419] and touching[420:450].all()  # in contact at and after step 420
+    assert touching[(wall_steps >= 420) & (wall_steps <= 450)].all()
     b.mkdir()
     shutil.copy(a / "packed_state.npz", b)  # the same packing, without packing again
     res = run_cli(scene, "--out", b, hook="450:SIGKILL")
@@ -424,7 +427,7 @@ def test_fracture_with_wall_contacts_killed_and_resumed_is_bitwise(tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     assert summary_of(b)["resumed_from_step"] == 420
     ra, rb = records(a), records(b)
-    assert np.array_equal(rb["walls/step"], np.arange(1, steps + 1))
+    assert np.array_equal(rb["walls/step"], np.arange(10, steps + 1, 10))
     assert np.array_equal(rb["particles/step"], np.arange(10, steps + 1, 10))
     for name in ra:
         assert np.array_equal(ra[name], rb[name]), name
