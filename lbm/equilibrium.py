@@ -6,23 +6,8 @@
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from lbm.lattice import C, W
-
-
-@njit(cache=True, inline="always")
-def feq_q(w: float, cu: float, usq: float, rho: float) -> float:
-    """Equilibrium population of one direction (Eqs. 4-6).
-
-    Parameters
-    ----------
-    w : lattice weight w_q.
-    cu : c_q . u (lattice units).
-    usq : u . u (lattice units).
-    rho : density (lattice units).
-    """
-    return w * rho * (1.0 + 3.0 * cu + 4.5 * cu * cu - 1.5 * usq)
 
 
 def equilibrium(rho: np.ndarray, u: np.ndarray) -> np.ndarray:

@@ -34,10 +34,8 @@ Data structures (all flat arrays, so the per-step work scales with covered nodes
   ``node_us[3, z, y, x]`` (the B-weighted solid velocity including rotation,
   ``v + omega x r``, at covered nodes; :attr:`IMBCoupling.cov_us` lists it by covered
   index; 0 at the other nodes), ``node_mom[3, z, y, x]`` (kept, and allocated, by the
-  ``rows`` kernel only when asked, ``record_momentum``), ``node_owner[z, y, x]`` (int32:
-  the particle at single-owner nodes, :data:`SHARED_NODE` or :data:`UNCOVERED_NODE`; for
-  inspection, no step kernel reads it) and the row flags ``row_cov[z, y]`` (1 where an x
-  row holds a covered node);
+  ``rows`` kernel only when asked, ``record_momentum``) and the row flags ``row_cov[z, y]``
+  (1 where an x row holds a covered node);
 * the footprints cut into x-row *segments* (:func:`build_row_segments`, rebuilt with
   the covered list): by row ``row_seg_start[nz * ny + 1]`` with ``seg_i0``,
   ``seg_len``, ``seg_e0`` (first entry), ``seg_b0`` / ``seg_b`` (their B_d copied in
@@ -90,9 +88,6 @@ SOLID_FRACTION_METHODS: tuple[str, ...] = ("subcell", "distance")
 #: wall mask, float32 or float64) and ``"fused"`` (:func:`stream_collide_imb`, the scalar
 #: per-node reference: float64, no wall mask).
 KERNELS: tuple[str, ...] = ("rows", "fused")
-#: ``node_owner`` values of a node that several particles cover and of one none covers.
-SHARED_NODE = -2
-UNCOVERED_NODE = -1
 #: Suggested ``remap_tolerance`` for freely moving particles (lattice units, a fraction of
 #: dx).  Measured on an a/dx = 3 sphere moving at 0.011 dx per step through a 20^3
 #: periodic box (tau 0.8, subcells 8), against re-mapping every step: the mean drag changes
@@ -444,8 +439,8 @@ def entry_coordinates(which, offsets, counts, entry_node, nx, ny, entry_ijk):
 
 @njit(cache=True)
 def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n_cov_old,
-                  cov_start, cov_entry, cov_cursor, node_b, row_cov, nx, node_owner,
-                  cov_shared, node_us):
+                  cov_start, cov_entry, cov_cursor, node_b, row_cov, nx, cov_shared,
+                  node_us):
     """Rebuild the covered-node list and its node -> entries table (serial, O(entries)).
 
     Parameters
@@ -463,9 +458,6 @@ def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n
     node_b : (nz * ny * nx,) float64, the dense sum of B; reset to 0 at the old nodes.
     row_cov : (nz * ny,) uint8, output: 1 where an x row holds a covered node.
     nx : int, row length.
-    node_owner : (nz * ny * nx,) int32, output: the particle at nodes only it covers,
-        :data:`SHARED_NODE` where several do, :data:`UNCOVERED_NODE` elsewhere (the old
-        nodes are reset first).
     cov_shared : (capacity,) int64, output: the covered indices of the shared nodes.
     node_us : (3, nz * ny * nx) float64, the solid velocity: reset to 0 at the old nodes
         (:func:`node_solid_velocity` writes the covered ones only).
@@ -479,7 +471,6 @@ def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n
         cov_index[node] = -1
         node_b[node] = 0.0
         row_cov[node // nx] = 0
-        node_owner[node] = UNCOVERED_NODE
         node_us[0, node] = 0.0
         node_us[1, node] = 0.0
         node_us[2, node] = 0.0
@@ -495,10 +486,7 @@ def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n
                 cov_node[c] = node
                 cov_start[c + 1] = 0
                 row_cov[node // nx] = 1
-                node_owner[node] = p
                 n += 1
-            else:
-                node_owner[node] = SHARED_NODE
             cov_start[c + 1] += 1
             entry_cov[e] = c
     cov_start[0] = 0
@@ -1884,7 +1872,6 @@ class IMBCoupling:
         self.row_cov = np.zeros((nz, ny), dtype=np.uint8)
         #: The footprints' x-row segments by row (:func:`build_row_segments`).
         self.row_seg_start = np.zeros(nz * ny + 1, dtype=np.int64)
-        self.node_owner = np.full(self.shape, UNCOVERED_NODE, dtype=np.int32)
         #: Cumulative seconds spent in footprint updates and in the per-node solid state.
         self.solid_fraction_time_s = 0.0
         self.solid_state_time_s = 0.0
@@ -1987,7 +1974,6 @@ class IMBCoupling:
         self.node_b.fill(0.0)
         self.node_us.fill(0.0)
         self.row_cov.fill(0)
-        self.node_owner.fill(UNCOVERED_NODE)
         self.n_cov = 0
         self.force = np.zeros((n, 3))
         self.torque = np.zeros((n, 3))
@@ -2072,8 +2058,7 @@ class IMBCoupling:
             self.offsets, self.counts, self.entry_node, self.entry_cov,
             self.cov_index.reshape(-1), self.cov_node, self.n_cov, self.cov_start,
             self.cov_entry, self.cov_cursor, self.node_b.reshape(-1),
-            self.row_cov.reshape(-1), nx, self.node_owner.reshape(-1), self.cov_shared,
-            self.node_us.reshape(3, -1))
+            self.row_cov.reshape(-1), nx, self.cov_shared, self.node_us.reshape(3, -1))
         self._build_segments()
         self.solid_fraction_time_s += time.perf_counter() - t0
         self._update_state()

@@ -500,13 +500,8 @@ def test_covered_table_matches_reference():
     assert (flat >= 0).sum() == cp.n_cov
     rows = np.unique(nodes // SHAPE[2])
     np.testing.assert_array_equal(np.flatnonzero(cp.row_cov.reshape(-1)), rows)
-    # node_owner: the particle at single-owner nodes, SHARED_NODE / UNCOVERED_NODE else
-    owner = np.full(cp.cov_index.size, imb.UNCOVERED_NODE)
-    for p in range(cp.counts.size):
-        for node in cp.entry_node[cp.offsets[p]:cp.offsets[p] + cp.counts[p]]:
-            owner[node] = p if owner[node] == imb.UNCOVERED_NODE else imb.SHARED_NODE
-    np.testing.assert_array_equal(cp.node_owner.reshape(-1), owner)
-    shared = [c for c, node in enumerate(got) if owner[node] == imb.SHARED_NODE]
+    # the shared nodes: those covered by more than one entry, in covered order
+    shared = [c for c, node in enumerate(got) if entries[np.searchsorted(nodes, node)].size > 1]
     assert len(shared) > 0  # _particles overlap
     np.testing.assert_array_equal(cp.cov_shared[:cp.n_shared], shared)
     assert np.count_nonzero(cp.node_b) == np.count_nonzero(cp.weight_field())
