@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from lbm.arguments import real
+
 
 def poiseuille_velocity(y: np.ndarray, height: float, accel: float, nu: float) -> np.ndarray:
     """Body-force-driven plane Poiseuille flow between no-slip walls at y = 0 and y = height.
@@ -36,39 +38,11 @@ def shear_wave_decay_rate(nu: float, wavenumber: float) -> float:
 
 
 # ---------------------------------------------------------------------------------------------
-# Validation helpers shared by the references below
+# Constants
 # ---------------------------------------------------------------------------------------------
 
 #: Coulomb constant k = 1 / (4 pi eps0) [N m^2 C^-2] (CODATA 2018; the seed paper rounds to 9e9).
 COULOMB_CONSTANT_N_M2_C2 = 8.9875517923e9
-
-
-def _real(name: str, value: object) -> float:
-    """Return ``value`` as a finite float or raise ``TypeError``/``ValueError`` naming ``name``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
-    out = float(value)
-    if not math.isfinite(out):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return out
-
-
-def _positive(name: str, value: object, *, allow_inf: bool = False) -> float:
-    """Return ``value`` as a float > 0 (``inf`` only if ``allow_inf``), else raise naming it."""
-    if allow_inf and isinstance(value, (int, float)) and not isinstance(value, bool) \
-            and value == math.inf:
-        return math.inf
-    out = _real(name, value)
-    if out <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
-    return out
-
-
-def _poisson(name: str, value: object) -> float:
-    out = _real(name, value)
-    if not -1.0 < out < 0.5:
-        raise ValueError(f"{name} must lie in (-1, 0.5), got {value!r}")
-    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -134,12 +108,12 @@ def oscillating_sphere_response(
     -------
     OscillatingSphereResponse
     """
-    f0 = _positive("F0_n", F0_n)
-    omega = _positive("omega_rad_s", omega_rad_s)
-    a = _positive("radius_m", radius_m)
-    rho_p = _positive("particle_density_kg_m3", particle_density_kg_m3)
-    rho_f = _positive("fluid_density_kg_m3", fluid_density_kg_m3)
-    mu = _positive("viscosity_pa_s", viscosity_pa_s)
+    f0 = real("F0_n", F0_n, gt=0)
+    omega = real("omega_rad_s", omega_rad_s, gt=0)
+    a = real("radius_m", radius_m, gt=0)
+    rho_p = real("particle_density_kg_m3", particle_density_kg_m3, gt=0)
+    rho_f = real("fluid_density_kg_m3", fluid_density_kg_m3, gt=0)
+    mu = real("viscosity_pa_s", viscosity_pa_s, gt=0)
     delta = math.sqrt(2.0 * mu / (rho_f * omega))
     volume = 4.0 / 3.0 * math.pi * a**3
     resistance = 6.0 * math.pi * mu * a * (1.0 + a / delta)
@@ -158,9 +132,8 @@ def oscillating_sphere_response(
 
 def stokes_terminal_speed(F0_n: float, radius_m: float, viscosity_pa_s: float) -> float:
     """Terminal speed ``F0 / (6 pi mu a)`` of a sphere under a steady force (Stokes 1851) [m/s]."""
-    return _positive("F0_n", F0_n) / (
-        6.0 * math.pi * _positive("viscosity_pa_s", viscosity_pa_s) * _positive("radius_m", radius_m)
-    )
+    mu = real("viscosity_pa_s", viscosity_pa_s, gt=0)
+    return real("F0_n", F0_n, gt=0) / (6.0 * math.pi * mu * real("radius_m", radius_m, gt=0))
 
 
 def peak_speed_estimate(
@@ -236,7 +209,7 @@ def zick_homsy_drag_factor(phi: float, *, interpolate: bool = False) -> float:
     ValueError
         ``phi`` not a table point (without ``interpolate``) or outside [0.027, 0.5236].
     """
-    p = _real("phi", phi)
+    p = real("phi", phi)
     if not isinstance(interpolate, bool):
         raise TypeError(f"interpolate must be bool, got {type(interpolate).__name__}")
     table_phi = np.array([t[0] for t in ZICK_HOMSY_1982_SIMPLE_CUBIC])
@@ -265,7 +238,7 @@ def hasimoto_drag_factor(phi: float, *, allow_outside_validity: bool = False) ->
     5.6 % high at 0.125; it is not meant for phi > 0.2, which raises unless
     ``allow_outside_validity=True`` (phi must still be in (0, pi/6], the close-packed limit).
     """
-    p = _real("phi", phi)
+    p = real("phi", phi)
     limit = 0.2 if not allow_outside_validity else math.pi / 6.0
     if not 0.0 < p <= limit:
         raise ValueError(f"phi must lie in (0, {limit:.4g}] for Hasimoto's formula, got {phi!r}")
@@ -279,15 +252,15 @@ def hasimoto_drag_factor(phi: float, *, allow_outside_validity: bool = False) ->
 
 def effective_mass(mass1_kg: float, mass2_kg: float = math.inf) -> float:
     """Reduced mass ``m* = m1 m2 / (m1 + m2)`` [kg]; ``mass2_kg = inf`` (a wall) gives ``m1``."""
-    m1 = _positive("mass1_kg", mass1_kg)
-    m2 = _positive("mass2_kg", mass2_kg, allow_inf=True)
+    m1 = real("mass1_kg", mass1_kg, gt=0)
+    m2 = real("mass2_kg", mass2_kg, gt=0, allow_inf=True)
     return m1 if math.isinf(m2) else m1 * m2 / (m1 + m2)
 
 
 def effective_radius(radius1_m: float, radius2_m: float = math.inf) -> float:
     """Effective radius ``R* = R1 R2 / (R1 + R2)`` [m]; ``radius2_m = inf`` (flat wall) gives R1."""
-    r1 = _positive("radius1_m", radius1_m)
-    r2 = _positive("radius2_m", radius2_m, allow_inf=True)
+    r1 = real("radius1_m", radius1_m, gt=0)
+    r2 = real("radius2_m", radius2_m, gt=0, allow_inf=True)
     return r1 if math.isinf(r2) else r1 * r2 / (r1 + r2)
 
 
@@ -298,10 +271,10 @@ def effective_modulus(
 
     ``youngs2_pa = inf`` is a rigid body.  LIGGGHTS calls this ``Y*``.
     """
-    e1 = _positive("youngs1_pa", youngs1_pa)
-    e2 = _positive("youngs2_pa", youngs2_pa, allow_inf=True)
-    n1 = _poisson("poisson1", poisson1)
-    n2 = _poisson("poisson2", poisson2)
+    e1 = real("youngs1_pa", youngs1_pa, gt=0)
+    e2 = real("youngs2_pa", youngs2_pa, gt=0, allow_inf=True)
+    n1 = real("poisson1", poisson1, gt=-1, lt=0.5)
+    n2 = real("poisson2", poisson2, gt=-1, lt=0.5)
     compliance = (1.0 - n1 * n1) / e1 + (0.0 if math.isinf(e2) else (1.0 - n2 * n2) / e2)
     return 1.0 / compliance
 
@@ -340,10 +313,10 @@ def hertz_impact(
     impact_speed_m_s : normal approach speed v [m/s], > 0.
     effective_mass_kg, effective_radius_m, effective_modulus_pa : m*, R*, E* (> 0).
     """
-    v = _positive("impact_speed_m_s", impact_speed_m_s)
-    m = _positive("effective_mass_kg", effective_mass_kg)
-    r = _positive("effective_radius_m", effective_radius_m)
-    e = _positive("effective_modulus_pa", effective_modulus_pa)
+    v = real("impact_speed_m_s", impact_speed_m_s, gt=0)
+    m = real("effective_mass_kg", effective_mass_kg, gt=0)
+    r = real("effective_radius_m", effective_radius_m, gt=0)
+    e = real("effective_modulus_pa", effective_modulus_pa, gt=0)
     overlap = (15.0 * m * v * v / (16.0 * e * math.sqrt(r))) ** 0.4
     return HertzImpact(
         contact_time_s=2.868 * (m * m / (r * e * e * v)) ** 0.2,
@@ -367,7 +340,7 @@ def dem_time_step(mass_kg: ArrayLike, normal_stiffness_n_m: ArrayLike,
     normal_stiffness_n_m : normal contact stiffnesses k_n [N/m], scalar or array.
     safety_factor : lambda, "typically ~ 0.1" (paper, after Eq. 13); in (0, 1].
     """
-    lam = _positive("safety_factor", safety_factor)
+    lam = real("safety_factor", safety_factor, gt=0)
     if lam > 1.0:
         raise ValueError(f"safety_factor must lie in (0, 1], got {safety_factor!r}")
     m = np.asarray(mass_kg, dtype=float)
@@ -386,9 +359,9 @@ def hertz_normal_stiffness(
     This is the secant stiffness ``F / d`` that LIGGGHTS' ``model hertz`` uses as ``kn``
     (/work/shared/reference/validation.md Sec. 3); the tangent stiffness ``dF/dd`` is 1.5 times it.
     """
-    e = _positive("effective_modulus_pa", effective_modulus_pa)
-    r = _positive("effective_radius_m", effective_radius_m)
-    d = _positive("overlap_m", overlap_m)
+    e = real("effective_modulus_pa", effective_modulus_pa, gt=0)
+    r = real("effective_radius_m", effective_radius_m, gt=0)
+    d = real("overlap_m", overlap_m, gt=0)
     return 4.0 / 3.0 * e * math.sqrt(r * d)
 
 
@@ -421,10 +394,10 @@ def rayleigh_time_step(
     Simulations*, 2015, Sec. 2).  DEM codes commonly run at 10-40 % of it (the LIGGGHTS manual
     warns above 20 %).
     """
-    r = _positive("radius_m", radius_m)
-    rho = _positive("density_kg_m3", density_kg_m3)
-    e = _positive("youngs_modulus_pa", youngs_modulus_pa)
-    nu = _poisson("poisson_ratio", poisson_ratio)
+    r = real("radius_m", radius_m, gt=0)
+    rho = real("density_kg_m3", density_kg_m3, gt=0)
+    e = real("youngs_modulus_pa", youngs_modulus_pa, gt=0)
+    nu = real("poisson_ratio", poisson_ratio, gt=-1, lt=0.5)
     if nu < 0.0:
         raise ValueError(f"poisson_ratio must lie in [0, 0.5) for the Rayleigh fit, got {nu!r}")
     shear = e / (2.0 * (1.0 + nu))
@@ -459,13 +432,13 @@ def coulomb_separation_speed(
     r0 : initial centre distance [m]; r >= r0 the current one [m].
     k : Coulomb constant [N m^2 / C^2]; the seed paper uses 9.0e9.
     """
-    charge = _real("q", q)
+    charge = real("q", q)
     if charge == 0.0:
         raise ValueError("q must be nonzero for like charges to separate, got 0")
-    mass = _positive("m", m)
-    start = _positive("r0", r0)
-    now = _positive("r", r)
-    kc = _positive("k", k)
+    mass = real("m", m, gt=0)
+    start = real("r0", r0, gt=0)
+    now = real("r", r, gt=0)
+    kc = real("k", k, gt=0)
     if now < start:
         raise ValueError(f"r must be >= r0 (like charges separate), got r={r!r} < r0={r0!r}")
     energy = kc * charge * charge * (1.0 / start - 1.0 / now)
@@ -474,18 +447,18 @@ def coulomb_separation_speed(
 
 def cyclotron_frequency(q: float, m: float, b_t: float) -> float:
     """Angular cyclotron frequency ``omega_c = |q| B / m`` [rad/s] in a uniform field B [T]."""
-    return abs(_real("q", q)) * _positive("b_t", b_t) / _positive("m", m)
+    return abs(real("q", q)) * real("b_t", b_t, gt=0) / real("m", m, gt=0)
 
 
 def larmor_radius(q: float, m: float, v_perp_m_s: float, b_t: float) -> float:
     """Larmor (gyration) radius ``r_L = m v_perp / (|q| B)`` [m]."""
-    charge = abs(_real("q", q))
+    charge = abs(real("q", q))
     if charge == 0.0:
         raise ValueError("q must be nonzero for a Larmor radius, got 0")
-    v = _real("v_perp_m_s", v_perp_m_s)
+    v = real("v_perp_m_s", v_perp_m_s)
     if v < 0.0:
         raise ValueError(f"v_perp_m_s must be >= 0, got {v_perp_m_s!r}")
-    return _positive("m", m) * v / (charge * _positive("b_t", b_t))
+    return real("m", m, gt=0) * v / (charge * real("b_t", b_t, gt=0))
 
 
 def exb_drift_velocity(e_field_v_m: ArrayLike, b_field_t: ArrayLike) -> np.ndarray:

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lbm.arguments import choice
 from lbm.lattice import C, W
 
 #: The accepted forcing scheme names.
@@ -43,12 +44,7 @@ FORCING_SCHEMES: tuple[str, ...] = ("strack_cook", "guo")
 
 def check_forcing(forcing: object) -> str:
     """Return ``forcing`` if it names a scheme, else raise ``TypeError``/``ValueError``."""
-    if not isinstance(forcing, str):
-        raise TypeError(f"forcing must be a str, one of {FORCING_SCHEMES}; "
-                        f"got {type(forcing).__name__}")
-    if forcing not in FORCING_SCHEMES:
-        raise ValueError(f"forcing must be one of {FORCING_SCHEMES}; got {forcing!r}")
-    return forcing
+    return choice("forcing", forcing, FORCING_SCHEMES)
 
 
 def forcing_coefficients(forcing: str, tau: float) -> tuple[float, float, float, float]:

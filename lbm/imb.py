@@ -73,10 +73,13 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from lbm.arguments import choice, integer, real, real_array, vector3
+from lbm.boundaries import check_solid_mask
 from lbm.kernels import _fused_row, _pull_row, _rows_fluid
 from lbm.lattice import OPPOSITE, C, W
 from lbm.solver import DTYPES as SOLVER_DTYPES
 from lbm.solver import check_dtype
+from lbm.units import check_tau
 
 #: Weightings B_d(eps_d): Eq. 15 and Noble & Torczynski's Eq. 16.
 WEIGHTINGS: tuple[str, ...] = ("epsilon", "noble_torczynski")
@@ -122,12 +125,9 @@ _W = W.copy()
 _HALF_DIAGONAL = 0.5 * np.sqrt(3.0)
 
 
-def _choice(name: str, value: object, allowed: Sequence[str]) -> int:
-    if not isinstance(value, str):
-        raise TypeError(f"{name} must be a str, one of {list(allowed)}; got {value!r}")
-    if value not in allowed:
-        raise ValueError(f"{name} must be one of {list(allowed)}; got {value!r}")
-    return list(allowed).index(value)
+def _code(name: str, value: object, allowed: Sequence[str]) -> int:
+    """Index of the option ``value`` in ``allowed`` (checked by :func:`lbm.arguments.choice`)."""
+    return list(allowed).index(choice(name, value, allowed))
 
 
 # ---------------------------------------------------------------------------------------
@@ -1752,30 +1752,12 @@ def particle_force_torque_reference(b_fields, mom, positions, shape, periodic):
 # Orchestration
 # ---------------------------------------------------------------------------------------
 
-def _check_mask(solid: object, shape: tuple) -> np.ndarray:
-    """The wall mask as C-contiguous uint8 0/1 of ``shape`` (a copy); None: no walls."""
-    if solid is None:
-        return np.zeros(shape, dtype=np.uint8)
-    if not isinstance(solid, np.ndarray):
-        raise TypeError(f"solid must be a numpy array of shape (nz, ny, nx) = {shape} or "
-                        f"None; got {type(solid).__name__}")
-    if solid.shape != shape:
-        raise ValueError(f"solid must have shape (nz, ny, nx) = {shape}; got {solid.shape}")
-    if solid.dtype != np.bool_ and not np.issubdtype(solid.dtype, np.integer):
-        raise TypeError(f"solid must have dtype bool or uint8; got {solid.dtype}")
-    if solid.size and (solid.min() < 0 or solid.max() > 1):
-        raise ValueError("solid must hold only 0 (fluid) and 1 (wall); got values in "
-                         f"[{solid.min()}, {solid.max()}]")
-    return np.ascontiguousarray(solid, dtype=np.uint8)
-
-
-def _as_vectors(name: str, value, n: int | None) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.ndim != 2 or arr.shape[1] != 3 or (n is not None and arr.shape[0] != n):
-        want = f"({n}, 3)" if n is not None else "(n, 3)"
-        raise ValueError(f"{name} must have shape {want}; got {arr.shape}")
-    if not np.isfinite(arr).all():
-        raise ValueError(f"{name} must be finite; got non-finite values")
+def _as_vectors(name: str, value: object, n: int | None) -> np.ndarray:
+    """``value`` as a C-contiguous finite float64 array of shape ``(n, 3)`` (any ``n`` when
+    ``n`` is None), checked by :func:`lbm.arguments.real_array`."""
+    arr = real_array(name, value, shape=None if n is None else (n, 3))
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (n, 3), got {arr.shape}")
     return np.ascontiguousarray(arr)
 
 
@@ -1826,24 +1808,21 @@ class IMBCoupling:
         if len(shape) != 3 or not all(isinstance(n, (int, np.integer)) and n >= 1
                                       for n in shape):
             raise ValueError(f"shape must be three positive ints (nz, ny, nx); got {shape!r}")
-        if not np.isfinite(tau) or tau <= 0.5:
-            raise ValueError(f"tau must be > 1/2 (positive viscosity, Eq. 8); got {tau!r}")
+        tau = check_tau(tau)
         periodic = tuple(bool(p) for p in periodic)
         if len(periodic) != 3:
             raise ValueError(f"periodic must be three bools (x, y, z); got {periodic!r}")
-        self.weighting_code = _choice("weighting", weighting, WEIGHTINGS)
-        self.operator_code = _choice("operator", operator, OPERATORS)
-        self.method_code = _choice("solid_fraction", solid_fraction, SOLID_FRACTION_METHODS)
-        if not isinstance(subcells, (int, np.integer)) or subcells < 1:
-            raise ValueError(f"subcells must be an int >= 1; got {subcells!r}")
-        if not np.isfinite(remap_tolerance) or remap_tolerance < 0:
-            raise ValueError(f"remap_tolerance must be >= 0; got {remap_tolerance!r}")
-        self.kernel_code = _choice("kernel", kernel, KERNELS)
+        self.weighting_code = _code("weighting", weighting, WEIGHTINGS)
+        self.operator_code = _code("operator", operator, OPERATORS)
+        self.method_code = _code("solid_fraction", solid_fraction, SOLID_FRACTION_METHODS)
+        subcells = integer("subcells", subcells, ge=1)
+        remap_tolerance = real("remap_tolerance", remap_tolerance, ge=0)
+        self.kernel_code = _code("kernel", kernel, KERNELS)
         if not isinstance(record_momentum, (bool, np.bool_)):
             raise TypeError(f"record_momentum must be True or False; got {record_momentum!r}")
         self.record_momentum = bool(record_momentum)
         dt = check_dtype(dtype)
-        mask = _check_mask(solid, shape)
+        mask = check_solid_mask(solid, shape)
         if kernel == "fused" and (dt != np.float64 or mask.any()):
             raise ValueError("kernel 'fused' takes float64 populations and no wall node in "
                              f"solid; got dtype {dt} and {int(mask.sum())} wall nodes "
@@ -1910,11 +1889,7 @@ class IMBCoupling:
         """
         positions = _as_vectors("positions", positions, None)
         n = positions.shape[0]
-        radii = np.ascontiguousarray(np.asarray(radii, dtype=np.float64))
-        if radii.shape != (n,):
-            raise ValueError(f"radii must have shape ({n},); got {radii.shape}")
-        if n and (not np.isfinite(radii).all() or radii.min() <= 0):
-            raise ValueError("radii must be finite and > 0")
+        radii = np.ascontiguousarray(real_array("radii", radii, shape=(n,), positive=True))
         sizes = self.shape[::-1]
         for d, axis in enumerate("xyz"):
             if self.periodic[d] and n and footprint_width(radii.max()) > sizes[d]:
@@ -2136,9 +2111,7 @@ class IMBCoupling:
         self.check_populations(f_dst, "f_dst")
         if f_src is f_dst or np.shares_memory(f_src, f_dst):
             raise ValueError("f_src and f_dst must be distinct buffers (pull scheme)")
-        g = np.asarray(accel, dtype=np.float64)
-        if g.shape != (3,) or not np.isfinite(g).all():
-            raise ValueError(f"accel must be 3 finite floats; got {accel!r}")
+        g = vector3("accel", accel)
         nz, ny, nx = self.shape
         px, py, pz = self.periodic
         if self.kernel_code == 0:
@@ -2182,8 +2155,7 @@ class IMBCoupling:
                   density_kg_m3: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(ids (n,), force (n, 3) N, torque (n, 3) N m) of the last step, in SI."""
         for name, v in (("dx_m", dx_m), ("dt_s", dt_s), ("density_kg_m3", density_kg_m3)):
-            if not np.isfinite(v) or v <= 0:
-                raise ValueError(f"{name} must be finite and > 0; got {v!r}")
+            real(name, v, gt=0)
         return (self.ids.copy(), force_to_si(self.force, dx_m, dt_s, density_kg_m3),
                 torque_to_si(self.torque, dx_m, dt_s, density_kg_m3))
 

@@ -23,6 +23,7 @@ from lbm.aa import (
     aa_step_stream_serial,
     row_buffer_shape,
 )
+from lbm.arguments import choice, integer, vector3
 from lbm.boundaries import check_solid_mask
 from lbm.equilibrium import equilibrium
 from lbm.forcing import check_forcing
@@ -101,14 +102,22 @@ def _periodic_flags(periodic: object) -> tuple[bool, bool, bool]:
     return tuple(bool(p) for p in periodic)  # type: ignore[return-value]
 
 
-def _vector3(name: str, value: object) -> np.ndarray:
-    try:
-        v = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise TypeError(f"{name} must be 3 real numbers (x, y, z); got {value!r}") from None
-    if v.shape != (3,) or not np.isfinite(v).all():
-        raise ValueError(f"{name} must be 3 finite numbers (x, y, z); got {value!r}")
-    return v
+def _two_array_buffer(name: str, doc: str) -> property:
+    """Property ``name`` of :class:`LBMSolver` backed by ``_<name>``: a population buffer
+    that only the ``"two_array"`` scheme has (reading or setting it raises otherwise)."""
+    attr = "_" + name
+
+    def get(self: LBMSolver) -> np.ndarray:
+        if getattr(self, attr) is None:
+            self._two_array_only(name)
+        return getattr(self, attr)
+
+    def set_(self: LBMSolver, value: np.ndarray) -> None:
+        if getattr(self, attr) is None:
+            self._two_array_only(name)
+        setattr(self, attr, value)
+
+    return property(get, set_, doc=doc)
 
 
 class LBMSolver:
@@ -190,12 +199,10 @@ class LBMSolver:
         self.tau = check_tau(tau)
         self.omega = 1.0 / self.tau
         self.periodic = _periodic_flags(periodic)
-        g = _vector3("body_force", body_force)
+        g = vector3("body_force", body_force)
         self.forcing = check_forcing(forcing)
         self.dtype = check_dtype(dtype)
-        if not isinstance(scheme, str) or scheme not in SCHEMES:
-            raise ValueError(f"scheme must be one of {SCHEMES}; got {scheme!r}")
-        self.scheme = scheme
+        self.scheme = choice("scheme", scheme, SCHEMES)
         check_mach(0.0, mach_limit)  # validates the limit itself
         self.mach_limit = float(mach_limit)
         self.solid = check_solid_mask(solid, self.shape)
@@ -235,7 +242,7 @@ class LBMSolver:
         """
         if not isinstance(units, LatticeUnits):
             raise TypeError(f"units must be a LatticeUnits; got {type(units).__name__}")
-        g = _vector3("body_acceleration_m_s2", body_acceleration_m_s2)
+        g = vector3("body_acceleration_m_s2", body_acceleration_m_s2)
         return cls(shape, units.tau(kinematic_viscosity_m2_s),
                    body_force=tuple(units.to_lattice(g, "acceleration")), **kwargs)
 
@@ -246,31 +253,10 @@ class LBMSolver:
             "scheme='aa', whose single in-place buffer is not in post-collision form at "
             "every step: read the state with populations() or get_state()")
 
-    @property
-    def f(self) -> np.ndarray:
-        """Post-collision populations of the current step (scheme ``"two_array"``)."""
-        if self._f is None:
-            self._two_array_only("f")
-        return self._f
-
-    @f.setter
-    def f(self, value: np.ndarray) -> None:
-        if self._f is None:
-            self._two_array_only("f")
-        self._f = value
-
-    @property
-    def f_next(self) -> np.ndarray:
-        """The buffer the next step writes into (scheme ``"two_array"``)."""
-        if self._f_next is None:
-            self._two_array_only("f_next")
-        return self._f_next
-
-    @f_next.setter
-    def f_next(self, value: np.ndarray) -> None:
-        if self._f_next is None:
-            self._two_array_only("f_next")
-        self._f_next = value
+    f = _two_array_buffer("f", "Post-collision populations of the current step (scheme "
+                          "``\"two_array\"``).")
+    f_next = _two_array_buffer("f_next", "The buffer the next step writes into (scheme "
+                               "``\"two_array\"``).")
 
     def swap(self) -> None:
         """Exchange :attr:`f` and :attr:`f_next` and count one step (see the step protocol)."""
@@ -306,7 +292,7 @@ class LBMSolver:
 
     def set_body_force(self, body_force: Sequence[float]) -> None:
         """Change G (lattice units, x, y, z); takes effect at the next step."""
-        self.body_force = _vector3("body_force", body_force)
+        self.body_force = vector3("body_force", body_force)
         self.consts = kernel_constants(self.tau, tuple(self.body_force), self.forcing,
                                        self.dtype)
 
@@ -386,8 +372,7 @@ class LBMSolver:
         n : number of steps, >= 0.
         kernel : ``kernel(f_src, f_dst)`` replacing the default fused kernel, or None.
         """
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 0:
-            raise ValueError(f"n must be an int >= 0; got {n!r}")
+        n = integer("n", n, ge=0)
         if kernel is not None and not callable(kernel):
             raise TypeError(f"kernel must be callable(f_src, f_dst) or None; got {kernel!r}")
         if kernel is not None and self._buf is not None:
@@ -395,11 +380,11 @@ class LBMSolver:
                              "writes f_next); this solver uses scheme='aa'")
         px, py, pz = self.periodic
         if self._buf is not None:
-            self._step_aa(int(n))
+            self._step_aa(n)
             return
         default = (stream_collide_pull_serial if math.prod(self.shape) < SERIAL_BELOW_NODES
                    else stream_collide_pull)
-        for _ in range(int(n)):
+        for _ in range(n):
             if kernel is None:
                 default(self._f, self._f_next, self.solid, self.consts, px, py, pz,
                                     self.scratch)

@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lbm.arguments import real
+
 #: Default upper limit of the lattice Mach number ``Ma = u / c_s`` (c_s = 1/sqrt(3)).
 DEFAULT_MACH_LIMIT: float = 0.3
 
@@ -60,12 +62,12 @@ QUANTITIES: tuple[str, ...] = tuple(_DIMENSIONS)
 
 
 def _positive(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise TypeError(f"{name} must be a real number; got {type(value).__name__}")
-    v = float(value)
-    if not math.isfinite(v) or v <= 0.0:
-        raise ValueError(f"{name} must be finite and > 0; got {value!r}")
-    return v
+    """``value`` as a float, finite and > 0 (type and finiteness checked by
+    :func:`lbm.arguments.real`)."""
+    out = real(name, value)
+    if out <= 0.0:
+        raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+    return out
 
 
 def check_tau(tau: float) -> float:
