@@ -1,0 +1,154 @@
+"""Hydrodynamic force and torque on the particles (Leonardi et al. 2016, Eqs. 20-21).
+
+Sign convention: the solid term of Eq. 14 adds ``B_n sum_i Omega_i^s c_i`` of momentum to
+the fluid at node ``n``; the particle ``d`` receives the opposite share of its own weight,
+``F_d = - sum_n B_{d,n} sum_i Omega_{i,n}^s c_i`` (Eq. 20 with the per-particle weight of
+the modified IMB, so that the particle forces add up to minus the fluid's momentum
+change).  The torque is ``T_d = sum_n (x_n - x_d) x F_{d,n}`` (Eq. 21), ``x_n - x_d``
+taken as the minimum image on periodic axes.  Lattice units (momentum per time step);
+:func:`force_to_si` and :func:`torque_to_si` convert.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from lbm.imb.velocity import _min_image
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
+def segment_force_torque(order, part_seg_start, part_ijk, seg_sum, positions, nx, ny, nz,
+                         px, py, pz, force, torque):
+    """Force (Eq. 20) and torque (Eq. 21) of every particle from its segments' sums.
+
+    ``seg_sum[s] = (sum B m_x, sum B m_y, sum B m_z, sum t B m_y, sum t B m_z)`` over the
+    nodes ``t = 0 .. len - 1`` of segment ``s`` (``m`` the momentum exchange ``sum_i
+    Omega_i^s c_i``, :func:`stream_collide_imb_rows`).  Along a segment the lever arm is
+    ``r = (rx0 + t, ry, rz)`` (the minimum image taken once, at its first node), so
+    ``F_d = - sum B m`` and ``T_d = - sum r x (B m)`` need only these five sums: the same
+    quantities as :func:`particle_force_torque`, summed in another order.  Each particle
+    adds its segments in a fixed order: the result does not depend on the thread count.
+    The row kernel writes the sums in particle order (``seg_slot``), so that this loop
+    streams them: read in row order through an index instead, it took 4.8 ms at 128^3
+    with 35 % coverage (256 k segments), a fifth of a plain LBM step.
+
+    Parameters
+    ----------
+    order, part_seg_start, part_ijk : the particle order and the segments of each
+        particle in it (:func:`build_row_segments`).
+    seg_sum : (capacity, 5) float64, the segment sums of the last step, particle order.
+    positions : (n, 3) float64, centres (lattice units).
+    nx, ny, nz, px, py, pz : grid size and periodic axes.
+    force, torque : (n, 3) float64, output (momentum per time step, lattice units).
+    """
+    for w in prange(order.size):
+        p = order[w]
+        x = positions[p, 0]
+        y = positions[p, 1]
+        z = positions[p, 2]
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        for s in range(part_seg_start[w], part_seg_start[w + 1]):
+            sx = seg_sum[s, 0]
+            sy = seg_sum[s, 1]
+            sz = seg_sum[s, 2]
+            rx0 = _min_image(part_ijk[0, s] + 0.5 - x, nx, px)
+            ry = _min_image(part_ijk[1, s] + 0.5 - y, ny, py)
+            rz = _min_image(part_ijk[2, s] + 0.5 - z, nz, pz)
+            fx -= sx
+            fy -= sy
+            fz -= sz
+            tx -= ry * sz - rz * sy
+            ty -= rz * sx - (rx0 * sz + seg_sum[s, 4])
+            tz -= (rx0 * sy + seg_sum[s, 3]) - ry * sx
+        force[p, 0] = fx
+        force[p, 1] = fy
+        force[p, 2] = fz
+        torque[p, 0] = tx
+        torque[p, 1] = ty
+        torque[p, 2] = tz
+
+
+@njit(cache=True, parallel=True, fastmath={"reassoc", "contract"}, error_model="numpy")
+def particle_force_torque(order, offsets, counts, entry_ijk, entry_cov, entry_b, cov_mom,
+                          positions, nx, ny, nz, px, py, pz, force, torque):
+    """Hydrodynamic force (Eq. 20) and torque (Eq. 21) on every particle, lattice units.
+
+    ``F_d = - sum_n B_{d,n} m_n`` and ``T_d = sum_n r_{d,n} x (- B_{d,n} m_n)`` with
+    ``m_n = sum_i Omega_i^s c_i`` from :func:`stream_collide_imb` and ``r`` the minimum
+    image of ``x_n - x_d``.  The forces of the ``fused`` kernel; the ``rows`` kernel sums
+    by row segments instead (:func:`segment_force_torque`), which avoids this gather of
+    ``m`` from main memory.
+
+    Compiled with ``reassoc`` so that LLVM vectorises the six sums over a particle's
+    entries (partial sums per vector lane, added at the end): the sums then differ from
+    the sequential order by round-off only.  Measured at 128^3 with 35 % coverage (1.3 M
+    entries, 512-bit vectors, each call right after a stream-collide step, same-process
+    A/B, two runs): 22.6 -> 13.4 and 20.5 -> 12.1 ms.
+
+    Parameters
+    ----------
+    order : (n,) int64, a permutation of the particles, the order they are visited in
+        (:func:`spatial_order`: neighbours in space one after the other, so the gathers
+        of ``cov_mom`` walk the grid nearly in memory order; measured 0.7x the time of
+        the index order at 128^3, 35 %).  The result does not depend on it.
+    offsets, counts, entry_cov, entry_b : entries (module docstring).
+    entry_ijk : (3, offsets[-1]) int32, node coordinates (:func:`entry_coordinates`).
+    cov_mom : (3, n_cov) float64, indexed by ``entry_cov`` (the rows kernel passes the
+        flat ``node_mom`` with ``entry_node`` as ``entry_cov``).
+    positions : (n, 3) float64, lattice units.
+    nx, ny, nz, px, py, pz : grid size and periodic axes.
+    force, torque : (n, 3) float64, output (momentum per time step, lattice units).
+    """
+    for w in prange(counts.size):
+        p = order[w]
+        fx = 0.0
+        fy = 0.0
+        fz = 0.0
+        tx = 0.0
+        ty = 0.0
+        tz = 0.0
+        s = offsets[p]
+        for e in range(s, s + counts[p]):
+            c = entry_cov[e]
+            b = entry_b[e]
+            ex = -b * cov_mom[0, c]
+            ey = -b * cov_mom[1, c]
+            ez = -b * cov_mom[2, c]
+            rx = _min_image(entry_ijk[0, e] + 0.5 - positions[p, 0], nx, px)
+            ry = _min_image(entry_ijk[1, e] + 0.5 - positions[p, 1], ny, py)
+            rz = _min_image(entry_ijk[2, e] + 0.5 - positions[p, 2], nz, pz)
+            fx += ex
+            fy += ey
+            fz += ez
+            tx += ry * ez - rz * ey
+            ty += rz * ex - rx * ez
+            tz += rx * ey - ry * ex
+        force[p, 0] = fx
+        force[p, 1] = fy
+        force[p, 2] = fz
+        torque[p, 0] = tx
+        torque[p, 1] = ty
+        torque[p, 2] = tz
+
+
+def force_to_si(force: np.ndarray, dx_m: float, dt_s: float,
+                density_kg_m3: float) -> np.ndarray:
+    """Lattice force (momentum per step, reference density 1) to newtons.
+
+    The lattice mass unit is ``density_kg_m3 dx_m^3``, so one lattice force unit is
+    ``density_kg_m3 dx_m^4 / dt_s^2`` N (Eq. 20's ``dx^2/dt`` with the populations
+    carrying the density ``density_kg_m3 dx^2 / dt`` per unit lattice population).
+    """
+    return np.asarray(force) * density_kg_m3 * dx_m ** 4 / dt_s ** 2
+
+
+def torque_to_si(torque: np.ndarray, dx_m: float, dt_s: float,
+                 density_kg_m3: float) -> np.ndarray:
+    """Lattice torque to N m: ``density_kg_m3 dx_m^5 / dt_s^2`` per lattice unit."""
+    return np.asarray(torque) * density_kg_m3 * dx_m ** 5 / dt_s ** 2
