@@ -136,6 +136,8 @@ def stokes_terminal_speed(F0_n: float, radius_m: float, viscosity_pa_s: float) -
     return real("F0_n", F0_n, gt=0) / (6.0 * math.pi * mu * real("radius_m", radius_m, gt=0))
 
 
+# The same parameters as oscillating_sphere_response, on purpose: the estimate bounds that
+# response (it calls it with them), and callers check a scene with one set of arguments.
 def peak_speed_estimate(
     F0_n: float,
     omega_rad_s: float,
@@ -357,7 +359,8 @@ def hertz_normal_stiffness(
     """Hertz normal stiffness at overlap d, ``k_n = 4/3 E* sqrt(R* d)`` [N/m].
 
     This is the secant stiffness ``F / d`` that LIGGGHTS' ``model hertz`` uses as ``kn``
-    (/work/shared/reference/validation.md Sec. 3); the tangent stiffness ``dF/dd`` is 1.5 times it.
+    (``k_n = 4/3 Y* sqrt(R* d)``, Johnson 1985, Sec. 11.4); the tangent stiffness ``dF/dd``
+    is 1.5 times it.
     """
     e = real("effective_modulus_pa", effective_modulus_pa, gt=0)
     r = real("effective_radius_m", effective_radius_m, gt=0)
@@ -405,7 +408,7 @@ def rayleigh_time_step(
 
 
 # ---------------------------------------------------------------------------------------------
-# 5. Point charges (textbook electrodynamics; validation.md Sec. 5)
+# 5. Point charges (textbook electrodynamics)
 # ---------------------------------------------------------------------------------------------
 
 

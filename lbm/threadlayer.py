@@ -20,8 +20,8 @@ workqueue, 512       28 us         32 us         --
 
 Small lattices pay most: an 8^3 IMB box took 1.8 ms per step over its first thousand
 steps and 8 ms per step by its eighth thousand (0.1 ms with OpenMP), and the test suite,
-full of small cases, took about 9 minutes (one earlier session, with a kernel module
-recompiling) against 1 min 52 s with OpenMP (warm cache).  On the fracture_35 lattice
+full of small cases, took about 9 minutes (with a kernel module recompiling) against
+1 min 52 s with OpenMP (warm cache).  On the fracture_35 lattice
 (80 x 80 x 46) the coupled step was 8.1-8.6 ms with TBB and 7.5-7.7 ms with OpenMP over
 3000 steps, without growth.
 

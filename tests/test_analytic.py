@@ -40,7 +40,8 @@ def rk4(rhs, y0: np.ndarray, t_end: float, n_steps: int) -> tuple[np.ndarray, np
 
 
 def test_oscillating_sphere_matches_landau_lifshitz_force_balance():
-    """Re-derive the complex amplitude from the L&L force law as written in validation.md."""
+    """Re-derive the complex amplitude from the force law of Landau & Lifshitz, Sec. 24,
+    problem 5."""
     omega = 2 * math.pi * 50.0
     r = an.oscillating_sphere_response(F0, omega, A_M, RHO_P, RHO_F, MU)
     delta = math.sqrt(2 * MU / (RHO_F * omega))
@@ -152,7 +153,7 @@ def test_zick_homsy_table_points_and_errors():
 
 
 def test_hasimoto_against_zick_homsy_as_published():
-    # validation.md: Hasimoto is 0.6 % high at phi = 0.064 and 5.6 % high at 0.125.  The table
+    # Hasimoto is 0.6 % high at phi = 0.064 and 5.6 % high at 0.125 of Zick & Homsy.  The table
     # has 4 significant figures, so the published percentages are checked to +-0.1 %.
     err_064 = an.hasimoto_drag_factor(0.064) / an.zick_homsy_drag_factor(0.064) - 1
     err_125 = an.hasimoto_drag_factor(0.125) / an.zick_homsy_drag_factor(0.125) - 1
