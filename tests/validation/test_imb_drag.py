@@ -74,7 +74,7 @@ def test_validate_imb_json_output(capsys):
     import argparse
     import json
 
-    from lbm import imb_validation
+    from coupling.checks import imb as imb_validation
     from lbm.analytic import zick_homsy_drag_factor
 
     parser = argparse.ArgumentParser()
