@@ -34,8 +34,8 @@ stores.  :func:`aa_step_stream` pulls with the periodic x neighbour chosen by a
 conditional (as the two-array kernel does), writes the 15 post-collision rows to a
 per-thread row buffer at offset 1 with one wrap element at each end, and then copies
 each row to its destination row with **aligned** stores and shifted loads from the row
-buffer.  Storing the shifted rows directly (``buf[q, k, j, i + 1] = ...``) was slower:
-float32 92 vs 138 MLUPS for this kernel (float64 74 vs 72).
+buffer.  Storing the shifted rows directly (``buf[q, k, j, i + 1] = ...``) measured
+slower: float32 92 vs 138 MLUPS for this kernel (float64 74 vs 72).
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from lbm.kernels import _node, _renamed, _rows_fluid, _unpack
+from lbm.kernels import _gather, _node, _renamed, _row_neighbours, _unpack
 from lbm.lattice import CX, CY, CZ, OPPOSITE, W
 
 #: Buffer phases (see the module docstring).
@@ -91,8 +91,12 @@ def _neighbour(solid, q, sign, k, j, i, px, py, pz):
 
 
 @njit(**_OPTS)
-def _pulled(buf, solid, q, k, j, i, px, py, pz):
-    """``f_q(x)`` in phase SWAPPED: ``f*_q(x - c_q)``, or ``f*_opp(q)(x)`` at a wall."""
+def _pulled(src, q, at):
+    """``f_q(x)`` at node ``at = (k, j, i)`` of ``src = (buf, solid, (px, py, pz))`` in
+    phase SWAPPED: ``f*_q(x - c_q)``, or ``f*_opp(q)(x)`` at a wall."""
+    buf, solid, periodic = src
+    k, j, i = at
+    px, py, pz = periodic
     ok, kk, jj, ii = _neighbour(solid, q, -1, k, j, i, px, py, pz)
     if ok:
         return buf[OPPOSITE[q], kk, jj, ii]
@@ -103,25 +107,17 @@ def _pulled(buf, solid, q, k, j, i, px, py, pz):
 def _row_general(buf, solid, row, tid, k, j, px, py, pz, cs):
     """:func:`aa_step_stream` for a row near a wall or a non-periodic face, node by node."""
     nx = solid.shape[2]
+    src = (buf, solid, (px, py, pz))
     for i in range(nx):
         if solid[k, j, i] != 0:
             continue
-        _node(row, tid, 0, i + 1, False,
-              _pulled(buf, solid, 0, k, j, i, px, py, pz),
-              _pulled(buf, solid, 1, k, j, i, px, py, pz),
-              _pulled(buf, solid, 2, k, j, i, px, py, pz),
-              _pulled(buf, solid, 3, k, j, i, px, py, pz),
-              _pulled(buf, solid, 4, k, j, i, px, py, pz),
-              _pulled(buf, solid, 5, k, j, i, px, py, pz),
-              _pulled(buf, solid, 6, k, j, i, px, py, pz),
-              _pulled(buf, solid, 7, k, j, i, px, py, pz),
-              _pulled(buf, solid, 8, k, j, i, px, py, pz),
-              _pulled(buf, solid, 9, k, j, i, px, py, pz),
-              _pulled(buf, solid, 10, k, j, i, px, py, pz),
-              _pulled(buf, solid, 11, k, j, i, px, py, pz),
-              _pulled(buf, solid, 12, k, j, i, px, py, pz),
-              _pulled(buf, solid, 13, k, j, i, px, py, pz),
-              _pulled(buf, solid, 14, k, j, i, px, py, pz), cs)
+        at = (k, j, i)
+        fs = (_pulled(src, 0, at), _pulled(src, 1, at), _pulled(src, 2, at), _pulled(src, 3, at),
+              _pulled(src, 4, at), _pulled(src, 5, at), _pulled(src, 6, at), _pulled(src, 7, at),
+              _pulled(src, 8, at), _pulled(src, 9, at), _pulled(src, 10, at),
+              _pulled(src, 11, at), _pulled(src, 12, at), _pulled(src, 13, at),
+              _pulled(src, 14, at))
+        _node(row, (tid, 0, i + 1), False, fs, cs)
     # all reads of the row's nodes are done: their locations may now be overwritten
     for i in range(nx):
         if solid[k, j, i] != 0:
@@ -168,32 +164,18 @@ def aa_step_stream(buf: np.ndarray, solid: np.ndarray, consts: np.ndarray,
     """
     nz, ny, nx = solid.shape
     cs = _unpack(consts)
-    npy = not periodic_y
-    npz = not periodic_z
+    periodic = (periodic_x, periodic_y, periodic_z)
     for k in prange(nz):
         tid = numba.get_thread_id()
-        km = k - 1 if k > 0 else nz - 1
-        kp = k + 1 if k < nz - 1 else 0
-        ozm = (k == 0) & npz
-        ozp = (k == nz - 1) & npz
         for j in range(ny):
-            jm = j - 1 if j > 0 else ny - 1
-            jp = j + 1 if j < ny - 1 else 0
-            oym = (j == 0) & npy
-            oyp = (j == ny - 1) & npy
-            fast = periodic_x & ((oym | oyp | ozm | ozp) == False)  # bitwise, see lbm.kernels
-            if not (fast and _rows_fluid(solid, km, k, kp, jm, j, jp)):
+            nb = _row_neighbours(solid, k, j, periodic)
+            if not nb[0]:
                 _row_general(buf, solid, row, tid, k, j, periodic_x, periodic_y,
                              periodic_z, cs)
                 continue
-            for i in range(nx):
-                im = i - 1 if i > 0 else nx - 1
-                ip = i + 1 if i < nx - 1 else 0
-                _node(row, tid, 0, i + 1, False, buf[0, k, j, i], buf[2, k, j, im],
-                      buf[1, k, j, ip], buf[4, k, jm, i], buf[3, k, jp, i], buf[6, km, j, i],
-                      buf[5, kp, j, i], buf[8, km, jm, im], buf[7, kp, jp, ip],
-                      buf[10, kp, jm, im], buf[9, km, jp, ip], buf[12, km, jp, im],
-                      buf[11, kp, jm, ip], buf[14, km, jm, ip], buf[13, kp, jp, im], cs)
+            km, kp, jm, jp = nb[1], nb[2], nb[3], nb[4]
+            for i in range(nx):  # f_q = f*_q(x - c_q), stored in slot opp(q)
+                _node(row, (tid, 0, i + 1), False, _gather(buf, k, j, i, nb, 1), cs)
             for q in range(1, 15):  # wrap elements for the shifted copies
                 row[q, tid, 0, 0] = row[q, tid, 0, nx]
                 row[q, tid, 0, nx + 1] = row[q, tid, 0, 1]
@@ -212,6 +194,15 @@ def aa_step_stream(buf: np.ndarray, solid: np.ndarray, consts: np.ndarray,
             _push(buf, row, tid, 12, km, jp, -1)
             _push(buf, row, tid, 13, kp, jp, -1)
             _push(buf, row, tid, 14, km, jm, 1)
+
+
+@njit(inline="always", **_OPTS)
+def _local(buf, k, j, i):
+    """The 15 populations ``buf[0:15, k, j, i]`` of one node."""
+    return (buf[0, k, j, i], buf[1, k, j, i], buf[2, k, j, i], buf[3, k, j, i],
+            buf[4, k, j, i], buf[5, k, j, i], buf[6, k, j, i], buf[7, k, j, i],
+            buf[8, k, j, i], buf[9, k, j, i], buf[10, k, j, i], buf[11, k, j, i],
+            buf[12, k, j, i], buf[13, k, j, i], buf[14, k, j, i])
 
 
 @njit(inline="always", **_OPTS)
@@ -243,20 +234,12 @@ def aa_step_local(buf: np.ndarray, solid: np.ndarray, consts: np.ndarray) -> Non
         for j in range(ny):
             if _row_fluid(solid, k, j):
                 for i in range(nx):
-                    _node(buf, k, j, i, True, buf[0, k, j, i], buf[1, k, j, i],
-                          buf[2, k, j, i], buf[3, k, j, i], buf[4, k, j, i], buf[5, k, j, i],
-                          buf[6, k, j, i], buf[7, k, j, i], buf[8, k, j, i], buf[9, k, j, i],
-                          buf[10, k, j, i], buf[11, k, j, i], buf[12, k, j, i],
-                          buf[13, k, j, i], buf[14, k, j, i], cs)
+                    _node(buf, (k, j, i), True, _local(buf, k, j, i), cs)
             else:
                 for i in range(nx):
                     if solid[k, j, i] != 0:
                         continue
-                    _node(buf, k, j, i, True, buf[0, k, j, i], buf[1, k, j, i],
-                          buf[2, k, j, i], buf[3, k, j, i], buf[4, k, j, i], buf[5, k, j, i],
-                          buf[6, k, j, i], buf[7, k, j, i], buf[8, k, j, i], buf[9, k, j, i],
-                          buf[10, k, j, i], buf[11, k, j, i], buf[12, k, j, i],
-                          buf[13, k, j, i], buf[14, k, j, i], cs)
+                    _node(buf, (k, j, i), True, _local(buf, k, j, i), cs)
 
 
 @njit(parallel=True, cache=True)

@@ -1,4 +1,4 @@
-"""Unit tests of the IMB kernels (lbm/imb.py) against their NumPy references."""
+"""Unit tests of the IMB kernels (lbm/imb/) against their NumPy references."""
 
 from __future__ import annotations
 
@@ -41,7 +41,7 @@ def test_footprint_matches_reference(method, periodic):
         cap = imb.footprint_capacity(radius)
         node = np.zeros(cap, dtype=np.int64)
         eps = np.zeros(cap)
-        n = imb.sphere_footprint(*center, radius, nx, ny, nz, *periodic, method, 5, node, eps)
+        n = imb.sphere_footprint(center, radius, (nx, ny, nz, *periodic), method, 5, node, eps)
         got = np.zeros(nx * ny * nz)
         got[node[:n]] = eps[:n]
         assert np.unique(node[:n]).size == n  # no node twice (minimum image)
@@ -455,8 +455,8 @@ def test_footprint_random_spheres_match_reference():
         cap = imb.footprint_capacity(radius)
         node = np.zeros(cap, dtype=np.int64)
         eps = np.zeros(cap)
-        n = imb.sphere_footprint(*center, radius, 16, 16, 16, True, True, True, 0, n_sub,
-                                 node, eps)
+        n = imb.sphere_footprint(tuple(center), radius, (16, 16, 16, True, True, True), 0,
+                                 n_sub, node, eps)
         got = np.zeros(16**3)
         got[node[:n]] = eps[:n]
         ref = imb.sphere_footprint_reference(center, radius, shape, (True,) * 3, 0, n_sub)

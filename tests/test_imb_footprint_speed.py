@@ -1,4 +1,5 @@
-"""Correctness of the line-counting sub-cell footprint (lbm/imb.py, ``subcell`` method).
+"""Correctness of the line-counting sub-cell footprint (lbm/imb/footprint.py, ``subcell``
+method).
 
 :func:`lbm.imb.sphere_footprint` counts the sub-points inside a sphere by x lines of
 sub-points across the whole sphere instead of testing each one; these tests hold it to
@@ -21,7 +22,8 @@ def _footprint(center, radius, shape, periodic, n_sub, pad=0):
     cap = imb.footprint_capacity(radius)
     node = np.full(cap + pad, -7, dtype=np.int64)
     eps = np.full(cap + pad, -7.0)
-    n = imb.sphere_footprint(*center, radius, nx, ny, nz, *periodic, 0, n_sub, node, eps)
+    n = imb.sphere_footprint(tuple(center), radius, (nx, ny, nz, *periodic), 0, n_sub, node,
+                             eps)
     return n, node, eps
 
 
@@ -126,8 +128,8 @@ def test_update_footprints_parallel_equals_one_by_one():
     entry_node = np.zeros(offsets[-1], dtype=np.int64)
     entry_eps = np.zeros(offsets[-1])
     which = rng.permutation(n)[:30].astype(np.int64)
-    imb.update_footprints(pos, radii, which, offsets, counts, entry_node, entry_eps,
-                          nx, ny, nz, True, False, True, 0, 7)
+    imb.update_footprints(pos, radii, which, (offsets, counts, entry_node, entry_eps),
+                          (nx, ny, nz, True, False, True), 0, 7)
     for p in range(n):
         if p not in which:
             assert counts[p] == 0

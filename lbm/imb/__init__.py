@@ -5,9 +5,9 @@ multi-particle modification of Owen, Leonardi & Feng (2011).
 
 The populations follow :mod:`lbm` (``f[q, z, y, x]``, node ``(k, j, i)`` at
 ``(i + 1/2, j + 1/2, k + 1/2)`` in lattice units).  Everything in this package is in
-lattice units (dx = dt = 1, reference density 1); :func:`force_to_si` and
-:func:`torque_to_si` convert the results.  Particle vectors are ``(x, y, z)``, shape
-``(n, 3)``.
+lattice units (dx = dt = 1, reference density 1); :func:`lbm.imb.force.force_to_si`
+and :func:`lbm.imb.force.torque_to_si` convert the results.  Particle vectors are
+``(x, y, z)``, shape ``(n, 3)``.
 
 Modules, in the order of a coupled step
 ---------------------------------------

@@ -15,34 +15,17 @@ import numpy as np
 
 from lbm.arguments import choice, integer, real, real_array, vector3
 from lbm.boundaries import check_solid_mask
-from lbm.imb.footprint import (
-    SOLID_FRACTION_METHODS,
-    entry_coordinates,
-    footprint_capacity,
-    footprint_width,
-    update_footprints,
-)
-from lbm.imb.force import force_to_si, particle_force_torque, segment_force_torque, torque_to_si
-from lbm.imb.step import OPERATORS, make_row_scratch, stream_collide_imb, stream_collide_imb_rows
-from lbm.imb.tables import (
-    WEIGHTINGS,
-    build_covered,
-    build_row_segments,
-    build_shared_table,
-    node_weights,
-    segment_weights,
-    spatial_order,
-)
-from lbm.imb.velocity import node_solid_velocity
+from lbm.imb import footprint, force, step, tables, velocity
+from lbm.kernels import kernel_constants
 from lbm.solver import DTYPES as SOLVER_DTYPES
 from lbm.solver import check_dtype
 from lbm.units import check_tau
 
-#: Step kernels: ``"rows"`` (:func:`stream_collide_imb_rows`, vectorised by x rows, voxel
-#: wall mask, float32 or float64) and ``"fused"`` (:func:`stream_collide_imb`, the scalar
-#: per-node reference: float64, no wall mask).
+#: Step kernels: ``"rows"`` (:func:`lbm.imb.step.stream_collide_imb_rows`, vectorised by
+#: x rows, voxel wall mask, float32 or float64) and ``"fused"``
+#: (:func:`lbm.imb.step.stream_collide_imb`, the scalar per-node kernel: float64, no wall
+#: mask).
 KERNELS: tuple[str, ...] = ("rows", "fused")
-
 
 #: Suggested ``remap_tolerance`` for freely moving particles (lattice units, a fraction of
 #: dx).  Measured on an a/dx = 3 sphere moving at 0.011 dx per step through a 20^3
@@ -54,18 +37,17 @@ KERNELS: tuple[str, ...] = ("rows", "fused")
 #: default stays 0 (exact) and callers whose particles travel opt in.
 SUGGESTED_REMAP_TOLERANCE: float = 0.05
 
-
 #: When a re-map is due (some centre moved more than ``remap_tolerance``), every particle
 #: that moved more than this fraction of the tolerance is re-mapped in the same pass: a
-#: pass rebuilds the covered-node tables over all entries (:func:`build_covered`,
-#: :func:`node_weights`), 5.0 ms for one particle on the fracture_35 lattice (301 spheres,
-#: 119 k entries) against 0.07 ms for the footprint itself.  Measured there with centres
-#: moving 0.0012-0.002 dx per step at tolerance 0.05 dx (IMB update + step, mean of 250
-#: steps, two runs): fraction 1 (each particle alone as it crosses) 7.9 / 8.2 ms per step
-#: with 0.41 passes per step; 0.5: 6.3 / 6.7 ms, 0.05 passes; 0.25: 6.6 / 6.7 ms.  No
-#: footprint lags by more than the tolerance either way; with tolerance 0 it changes nothing.
+#: pass rebuilds the covered-node tables over all entries
+#: (:func:`lbm.imb.tables.build_covered`, :func:`lbm.imb.tables.node_weights`), 5.0 ms for
+#: one particle on the fracture_35 lattice (301 spheres, 119 k entries) against 0.07 ms for
+#: the footprint itself.  Measured there with centres moving 0.0012-0.002 dx per step at
+#: tolerance 0.05 dx (IMB update + step, mean of 250 steps, two runs): fraction 1 (each
+#: particle alone as it crosses) 7.9 / 8.2 ms per step with 0.41 passes per step; 0.5: 6.3
+#: / 6.7 ms, 0.05 passes; 0.25: 6.6 / 6.7 ms.  No footprint lags by more than the
+#: tolerance either way; with tolerance 0 it changes nothing.
 REMAP_BATCH_FRACTION: float = 0.5
-
 
 #: Population dtypes the IMB step accepts (those of :class:`lbm.solver.LBMSolver`).
 DTYPES: tuple[np.dtype, ...] = SOLVER_DTYPES
@@ -91,7 +73,7 @@ class IMBCoupling:
     The class owns the footprints, the covered-node list and the per-node solid state;
     the caller owns the populations and calls :meth:`step` instead of its plain
     stream-collide kernel.  Forces from :meth:`step` act over that step (momentum per
-    step); convert with :meth:`forces_si` or :func:`force_to_si`.
+    step); convert with :meth:`forces_si` or :func:`lbm.imb.force.force_to_si`.
 
     Parameters
     ----------
@@ -107,14 +89,14 @@ class IMBCoupling:
         minimum image) since it was last mapped keeps its footprint (its velocity and
         the lever arms of its rotation are still updated every step); once one moved
         more, all that moved more than :data:`REMAP_BATCH_FRACTION` of it are re-mapped
-        together; default 0
-        (re-map every moved particle every step); :data:`SUGGESTED_REMAP_TOLERANCE`
-        = 0.05 dx for travelling particles (its measured force error is stated there).
+        together; default 0 (re-map every moved particle every step);
+        :data:`SUGGESTED_REMAP_TOLERANCE` = 0.05 dx for travelling particles (its
+        measured force error is stated there).
     solid : (nz, ny, nx) bool/uint8 voxel wall mask or None: nonzero nodes are
         bounce-back walls exactly as in :class:`lbm.solver.LBMSolver` (pass the
         solver's ``solid``); needs ``kernel="rows"`` when it holds a wall node.
     dtype : population dtype, float64 or float32 (forces are accumulated in float64).
-    kernel : ``"rows"`` (default, fast) or ``"fused"`` (the float64 scalar reference).
+    kernel : ``"rows"`` (default, fast) or ``"fused"`` (the float64 scalar kernel).
     record_momentum : keep ``sum_i Omega_i^s c_i`` of every step at the covered nodes for
         :meth:`momentum_exchange` (the ``rows`` kernel otherwise sums the forces without
         storing it; the ``fused`` kernel always keeps it).
@@ -136,9 +118,9 @@ class IMBCoupling:
         periodic = tuple(bool(p) for p in periodic)
         if len(periodic) != 3:
             raise ValueError(f"periodic must be three bools (x, y, z); got {periodic!r}")
-        self.weighting_code = _code("weighting", weighting, WEIGHTINGS)
-        self.operator_code = _code("operator", operator, OPERATORS)
-        self.method_code = _code("solid_fraction", solid_fraction, SOLID_FRACTION_METHODS)
+        self.weighting_code = _code("weighting", weighting, tables.WEIGHTINGS)
+        self.operator_code = _code("operator", operator, step.OPERATORS)
+        self.method_code = _code("solid_fraction", solid_fraction, footprint.SOLID_FRACTION_METHODS)
         subcells = integer("subcells", subcells, ge=1)
         remap_tolerance = real("remap_tolerance", remap_tolerance, ge=0)
         self.kernel_code = _code("kernel", kernel, KERNELS)
@@ -165,7 +147,10 @@ class IMBCoupling:
         nz, ny, nx = self.shape
         self.cov_index = np.full(self.shape, -1, dtype=np.int32)
         self._scratch = np.zeros((nz, 3, 15))
-        self._scratch_f, self._scratch_m = make_row_scratch(nx, dt)
+        self._scratch_f, self._scratch_m = step.make_row_scratch(nx, dt)
+        self._operator_coefficients = step.operator_coefficients(operator, self.tau)
+        self._consts_accel: tuple[float, float, float] | None = None
+        self._consts = np.zeros(0)
         #: Dense per-node solid state on the grid (lattice units): sum of B (0 where
         #: uncovered), solid velocity, and ``sum_i Omega_i^s c_i`` of the last step.
         self.node_b = np.zeros(self.shape)
@@ -173,7 +158,7 @@ class IMBCoupling:
         # the rows kernel writes it only when recording (50 MB at 128^3 otherwise unused)
         self.node_mom = np.zeros((3,) + (self.shape if self.record_momentum else (1, 1, 1)))
         self.row_cov = np.zeros((nz, ny), dtype=np.uint8)
-        #: The footprints' x-row segments by row (:func:`build_row_segments`).
+        #: The footprints' x-row segments by row (:func:`lbm.imb.tables.build_row_segments`).
         self.row_seg_start = np.zeros(nz * ny + 1, dtype=np.int64)
         #: Cumulative seconds spent in footprint updates and in the per-node solid state.
         self.solid_fraction_time_s = 0.0
@@ -216,7 +201,7 @@ class IMBCoupling:
         radii = np.ascontiguousarray(real_array("radii", radii, shape=(n,), positive=True))
         sizes = self.shape[::-1]
         for d, axis in enumerate("xyz"):
-            if self.periodic[d] and n and footprint_width(radii.max()) > sizes[d]:
+            if self.periodic[d] and n and footprint.footprint_width(radii.max()) > sizes[d]:
                 raise ValueError(f"radii must satisfy ceil(2 r) + 1 <= n{axis} = {sizes[d]} "
                                  f"on the periodic {axis} axis; got r = {radii.max()}")
         velocities = np.zeros((n, 3)) if velocities is None else _as_vectors(
@@ -233,12 +218,13 @@ class IMBCoupling:
         self.positions = self._wrap(positions)
         self.velocities = velocities.copy()
         self.omegas = omegas.copy()
-        caps = np.array([footprint_capacity(r) for r in radii], dtype=np.int64)
+        caps = np.array([footprint.footprint_capacity(r) for r in radii], dtype=np.int64)
         # slots laid out in the order the per-particle kernels visit the particles
         # (spatial_order), so that they stream the entry arrays instead of jumping from
-        # slot to slot: force/torque 10.2 -> 9.0 ms at 128^3 with 35 % coverage (same
-        # process, medians of 11; the velocity refresh 23.9 -> 23.0 ms)
-        slot_order = spatial_order(self.positions)
+        # slot to slot: force/torque 9.0 against 10.2 ms in particle order at 128^3 with
+        # 35 % coverage (same process, medians of 11; the velocity refresh 23.0 against
+        # 23.9 ms)
+        slot_order = tables.spatial_order(self.positions)
         self._slot_order = slot_order
         self.offsets = np.zeros(n + 1, dtype=np.int64)
         ends = np.cumsum(caps[slot_order])
@@ -278,13 +264,14 @@ class IMBCoupling:
         self.torque = np.zeros((n, 3))
         # a sphere meets each of the side^2 rows of its box in one run, two where the
         # run wraps round a periodic x face; build_row_segments reports it if more
-        side = np.array([footprint_width(r) for r in radii], dtype=np.int64)
+        side = np.array([footprint.footprint_width(r) for r in radii], dtype=np.int64)
         self._alloc_segments(int(2 * (side * side).sum()))
         self.n_seg = 0
         self.seg_b = np.zeros(total)
         self.part_seg_start = np.zeros(n + 1, dtype=np.int64)
         self._mapped = self.positions.copy()
-        #: Order the per-particle kernels visit the particles in (:func:`spatial_order`).
+        #: Order the per-particle kernels visit the particles in
+        #: (:func:`lbm.imb.tables.spatial_order`).
         self._order = np.arange(n, dtype=np.int64)
         self._remap(np.arange(n, dtype=np.int64))
 
@@ -332,38 +319,46 @@ class IMBCoupling:
     def _build_segments(self) -> None:
         ny = self.shape[1]
         while True:
-            n = build_row_segments(self._slot_order, self.offsets, self.counts,
-                                   self.entry_ijk, ny, self.row_seg_start, self.seg_i0,
-                                   self.seg_len, self.seg_owner, self.seg_e0, self.seg_b0,
-                                   self.seg_slot, self.part_seg_start, self.part_ijk)
+            by_row = (self.row_seg_start, self.seg_i0, self.seg_len, self.seg_owner,
+                      self.seg_e0, self.seg_b0, self.seg_slot)
+            n = tables.build_row_segments(self._slot_order, (self.offsets, self.counts),
+                                          self.entry_ijk, ny, by_row,
+                                          (self.part_seg_start, self.part_ijk))
             if n <= self.seg_len.size:
                 self.n_seg = int(n)
                 return
             self._alloc_segments(int(n))
 
-    def _remap(self, which: np.ndarray) -> None:
+    @property
+    def _grid(self) -> tuple[int, int, int, bool, bool, bool]:
+        """``(nx, ny, nz, px, py, pz)``, the grid bundle of the kernels."""
         nz, ny, nx = self.shape
-        px, py, pz = self.periodic
+        return (nx, ny, nz) + self.periodic
+
+    def _remap(self, which: np.ndarray) -> None:
+        _, ny, nx = self.shape
         t0 = time.perf_counter()
         if which.size:
-            update_footprints(self.positions, self.radii, which, self.offsets, self.counts,
-                              self.entry_node, self.entry_eps, nx, ny, nz, px, py, pz,
-                              self.method_code, self.subcells)
-            entry_coordinates(which, self.offsets, self.counts, self.entry_node, nx, ny,
-                              self.entry_ijk)
+            slots = (self.offsets, self.counts, self.entry_node, self.entry_eps)
+            footprint.update_footprints(self.positions, self.radii, which, slots, self._grid,
+                                        self.method_code, self.subcells)
+            footprint.entry_coordinates(which, self.offsets, self.counts, self.entry_node, nx,
+                                        ny, self.entry_ijk)
             self._mapped[which] = self.positions[which]
-            self._order = spatial_order(self._mapped)
-        self.n_cov, self.n_shared = build_covered(
-            self.offsets, self.counts, self.entry_node, self.entry_cov,
-            self.cov_index.reshape(-1), self.cov_node, self.n_cov, self.cov_start,
-            self.cov_entry, self.cov_cursor, self.node_b.reshape(-1),
-            self.row_cov.reshape(-1), nx, self.cov_shared, self.node_us.reshape(3, -1))
+            self._order = tables.spatial_order(self._mapped)
+        table = (self.cov_index.reshape(-1), self.cov_node, self.cov_start, self.cov_entry,
+                 self.cov_cursor, self.cov_shared)
+        fields = (self.node_b.reshape(-1), self.row_cov.reshape(-1), self.node_us.reshape(3, -1))
+        self.n_cov, self.n_shared = tables.build_covered(
+            (self.offsets, self.counts, self.entry_node), self.entry_cov, table, self.n_cov,
+            fields, nx)
         self._build_segments()
         self.solid_fraction_time_s += time.perf_counter() - t0
         self._update_state()
 
     def _build_shared_table(self) -> None:
-        """The shared nodes' entries in contiguous arrays (:func:`build_shared_table`),
+        """The shared nodes' entries in contiguous arrays
+        (:func:`lbm.imb.tables.build_shared_table`),
         regrown when a re-map shares more nodes or entries than they hold."""
         n = self.n_shared
         shared = self.cov_shared[:n]
@@ -375,28 +370,33 @@ class IMBCoupling:
         if self.sh_owner.size < m:
             self.sh_owner = np.zeros(m + m // 2, dtype=np.int64)
             self.sh_b = np.zeros(m + m // 2)
-        build_shared_table(self.cov_shared, n, self.cov_start, self.cov_entry,
-                           self.entry_owner, self.entry_b, self.entry_ijk, self.entry_node,
-                           self.sh_start, self.sh_owner, self.sh_b, self.sh_ijk, self.sh_node)
+        entries = (self.entry_owner, self.entry_b, self.entry_ijk, self.entry_node)
+        tables.build_shared_table(self.cov_shared, n, self.cov_start, self.cov_entry, entries,
+                                  self._shared)
+
+    @property
+    def _shared(self) -> tuple[np.ndarray, ...]:
+        """The shared nodes' entries ``(sh_start, sh_owner, sh_b, sh_ijk, sh_node)``."""
+        return self.sh_start, self.sh_owner, self.sh_b, self.sh_ijk, self.sh_node
 
     def _update_state(self, velocities_only: bool = False) -> None:
-        """Node B (:func:`node_weights`, unless ``velocities_only``: no footprint changed
-        since the last call) and the solid velocity (:func:`node_solid_velocity`)."""
-        px, py, pz = self.periodic
+        """Node B (:func:`lbm.imb.tables.node_weights`, unless ``velocities_only``: no
+        footprint changed since the last call) and the solid velocity
+        (:func:`lbm.imb.velocity.node_solid_velocity`)."""
         t0 = time.perf_counter()
         if not velocities_only:
-            node_weights(self._order, self.offsets, self.counts, self.entry_node,
-                         self.entry_cov, self.cov_start, self.cov_entry, self.entry_eps,
-                         self.tau, self.weighting_code, self.cov_shared, self.n_shared,
-                         self.cov_bsum, self.entry_b, self.node_b.reshape(-1))
+            tables.node_weights(self._order, (self.offsets, self.counts, self.entry_node),
+                                self.entry_cov, self.entry_eps,
+                                (self.cov_start, self.cov_entry, self.cov_shared), self.tau,
+                                self.weighting_code, self.n_shared,
+                                (self.cov_bsum, self.entry_b, self.node_b.reshape(-1)))
             if self.kernel_code == 0:  # the rows kernel reads them
-                segment_weights(self.n_seg, self.seg_e0, self.seg_len, self.seg_b0,
-                                self.entry_b, self.seg_b)
+                tables.segment_weights(self.n_seg, self.seg_e0, self.seg_len, self.seg_b0,
+                                       self.entry_b, self.seg_b)
             self._build_shared_table()
-        node_solid_velocity(self.row_seg_start, self.seg_i0, self.seg_len, self.seg_owner,
-                            self.positions, self.velocities, self.omegas, self.shape[2],
-                            px, py, pz, self.n_shared, self.sh_start, self.sh_owner,
-                            self.sh_b, self.sh_ijk, self.sh_node, self.node_us)
+        segments = (self.row_seg_start, self.seg_i0, self.seg_len, self.seg_owner)
+        velocity.node_solid_velocity(segments, (self.positions, self.velocities, self.omegas),
+                                     self.periodic, self.n_shared, self._shared, self.node_us)
         if self.kernel_code == 1:  # the fused kernel reads u_s by covered index
             flat = self.node_us.reshape(3, -1)
             nodes = self.cov_node[:self.n_cov]
@@ -435,26 +435,34 @@ class IMBCoupling:
         self.check_populations(f_dst, "f_dst")
         if f_src is f_dst or np.shares_memory(f_src, f_dst):
             raise ValueError("f_src and f_dst must be distinct buffers (pull scheme)")
-        g = vector3("accel", accel)
-        nz, ny, nx = self.shape
-        px, py, pz = self.periodic
+        consts = self._constants(vector3("accel", accel))
+        out = (self.force, self.torque)
         if self.kernel_code == 0:
-            stream_collide_imb_rows(f_src, f_dst, self.solid, self.tau, g[0], g[1], g[2],
-                                    px, py, pz, self.node_b, self.node_us, self.row_cov,
-                                    self.operator_code, self.node_mom, self.record_momentum,
-                                    self.row_seg_start, self.seg_i0, self.seg_len,
-                                    self.seg_b0, self.seg_b, self.seg_slot, self.seg_sum,
-                                    self._scratch_f, self._scratch_m)
-            segment_force_torque(self._slot_order, self.part_seg_start, self.part_ijk,
-                                 self.seg_sum, self.positions, nx, ny, nz, px, py, pz,
-                                 self.force, self.torque)
+            covered = (self.node_b, self.node_us, self.row_cov)
+            segments = (self.row_seg_start, self.seg_i0, self.seg_len, self.seg_b0, self.seg_b,
+                        self.seg_slot, self.seg_sum)
+            step.stream_collide_imb_rows(f_src, f_dst, self.solid, consts,
+                                         self._operator_coefficients, self.periodic, covered,
+                                         segments, self.node_mom, self.record_momentum,
+                                         (self._scratch_f, self._scratch_m))
+            force.segment_force_torque(self._slot_order, (self.part_seg_start, self.part_ijk),
+                                       self.seg_sum, self.positions, self._grid, out)
         else:
-            stream_collide_imb(f_src, f_dst, self.tau, g[0], g[1], g[2], px, py, pz,
-                               self.cov_index, self.cov_bsum, self._cov_us, self.operator_code,
-                               self.cov_mom, self._scratch)
-            particle_force_torque(self._order, self.offsets, self.counts, self.entry_ijk,
-                                  self.entry_cov, self.entry_b, self.cov_mom, self.positions,
-                                  nx, ny, nz, px, py, pz, self.force, self.torque)
+            step.stream_collide_imb(f_src, f_dst, consts, self.operator_code, self.periodic,
+                                    (self.cov_index, self.cov_bsum, self._cov_us),
+                                    self.cov_mom, self._scratch)
+            entries = (self.offsets, self.counts, self.entry_ijk, self.entry_cov, self.entry_b)
+            force.particle_force_torque(self._order, entries, self.cov_mom, self.positions,
+                                        self._grid, out)
+
+    def _constants(self, accel: np.ndarray) -> np.ndarray:
+        """The step's float64 :func:`lbm.kernels.kernel_constants` (tau, ``accel``, the
+        Strack & Cook forcing of Eq. 9), rebuilt only when ``accel`` changes."""
+        key = (float(accel[0]), float(accel[1]), float(accel[2]))
+        if key != self._consts_accel:
+            self._consts = kernel_constants(self.tau, key, "strack_cook", np.float64)
+            self._consts_accel = key
+        return self._consts
 
     def momentum_exchange(self) -> np.ndarray:
         """``sum_i Omega_i^s c_i`` (3, n_cov) of the last step at the covered nodes
@@ -480,8 +488,8 @@ class IMBCoupling:
         """(ids (n,), force (n, 3) N, torque (n, 3) N m) of the last step, in SI."""
         for name, v in (("dx_m", dx_m), ("dt_s", dt_s), ("density_kg_m3", density_kg_m3)):
             real(name, v, gt=0)
-        return (self.ids.copy(), force_to_si(self.force, dx_m, dt_s, density_kg_m3),
-                torque_to_si(self.torque, dx_m, dt_s, density_kg_m3))
+        return (self.ids.copy(), force.force_to_si(self.force, dx_m, dt_s, density_kg_m3),
+                force.torque_to_si(self.torque, dx_m, dt_s, density_kg_m3))
 
     def solid_fraction_field(self) -> np.ndarray:
         """Dense (nz, ny, nx) sum of eps_d over particles (diagnostic, allocates)."""

@@ -42,6 +42,7 @@ def footprint_width(radius: float) -> int:
 
 @njit(cache=True, inline="always")
 def _wrap(i: int, n: int) -> int:
+    """``i`` modulo ``n`` (for any integer ``i``)."""
     if i < 0:
         return i + n * ((-i + n - 1) // n)
     if i >= n:
@@ -50,14 +51,39 @@ def _wrap(i: int, n: int) -> int:
 
 
 @njit(cache=True, inline="always")
+def _index(ii: int, n: int, periodic: bool) -> int:
+    """Node index of ``ii`` on an axis of ``n`` nodes: wrapped on a periodic axis, -1
+    beyond a wall face."""
+    if periodic:
+        return _wrap(ii, n)
+    return ii if 0 <= ii < n else -1
+
+
+@njit(cache=True, inline="always")
+def _cell_row(kk, jj, center, grid):
+    """Row ``(kk, jj)`` (z, y) of cells of a sphere's box: ``(k, j, dz, dy)``, its node
+    indices (:func:`_index`, -1 beyond a wall face) and the offsets ``dz = kk + 1/2 - cz``,
+    ``dy = jj + 1/2 - cy`` of its centre from the sphere's."""
+    _, ny, nz, _, py, pz = grid
+    return _index(kk, nz, pz), _index(jj, ny, py), kk + 0.5 - center[2], jj + 0.5 - center[1]
+
+
+@njit(cache=True, inline="always")
+def _span(c: float, radius: float) -> tuple[int, int]:
+    """``(i0, i1)``: the cells ``[i, i + 1]`` (node ``i`` at ``i + 1/2``), ``i0 <= i <=
+    i1``, that meet ``(c - radius, c + radius)``."""
+    return int(np.floor(c - radius)), int(np.ceil(c + radius)) - 1
+
+
+@njit(cache=True, inline="always")
 def _subpoint_inside(g, ia, cx, n_sub, inv_n, syz2_y, syz2_z, r2):
     """Whether sub-point ``g`` of an x line of sub-points is inside the sphere.
 
     ``g = (ii - ia) n_sub + c`` numbers the sub-points of the line across its cells
     ``ii = ia, ia + 1, ...``; the offset from the centre is evaluated with the rounding of
-    :func:`sphere_footprint_reference`, ``sx = ((ii + 1/2) - cx) + ((c + 1/2) / n - 1/2)``,
-    and the test is ``(sx^2 + sy^2) + sz^2 < r^2`` in that order (``syz2_y = sy^2``,
-    ``syz2_z = sz^2``).
+    :func:`lbm.imb.reference.sphere_footprint_reference`, ``sx = ((ii + 1/2) - cx) + ((c +
+    1/2) / n - 1/2)``, and the test is ``(sx^2 + sy^2) + sz^2 < r^2`` in that order
+    (``syz2_y = sy^2``, ``syz2_z = sz^2``).
     """
     cell = int((g + 0.5) * inv_n)  # exact: (g + 1/2) / n is >= 1/(2n) from an integer
     c = g - cell * n_sub
@@ -66,8 +92,7 @@ def _subpoint_inside(g, ia, cx, n_sub, inv_n, syz2_y, syz2_z, r2):
 
 
 @njit(cache=True)
-def _subcell_footprint(cx, cy, cz, radius, nx, ny, nz, px, py, pz, n_sub, node_out,
-                       eps_out):
+def _subcell_footprint(center, radius, grid, n_sub, node_out, eps_out):
     """The ``subcell`` branch of :func:`sphere_footprint`, by x lines of sub-points.
 
     For each line of sub-points ``(sy, sz)`` (``n_sub^2`` per cell row ``(k, j)``) the
@@ -85,12 +110,11 @@ def _subcell_footprint(cx, cy, cz, radius, nx, ny, nz, px, py, pz, n_sub, node_o
     cells, ``count`` entries written so far), which is then compacted in place into the
     row's entries; ``count + w <= footprint_capacity(radius)`` always holds.
     """
-    i0 = int(np.floor(cx - radius))
-    i1 = int(np.ceil(cx + radius)) - 1
-    j0 = int(np.floor(cy - radius))
-    j1 = int(np.ceil(cy + radius)) - 1
-    k0 = int(np.floor(cz - radius))
-    k1 = int(np.ceil(cz + radius)) - 1
+    cx, cy, cz = center
+    nx, ny, _, px, _, _ = grid
+    i0, i1 = _span(cx, radius)
+    j0, j1 = _span(cy, radius)
+    k0, k1 = _span(cz, radius)
     ia = i0
     ib = i1
     if not px:
@@ -117,15 +141,10 @@ def _subcell_footprint(cx, cy, cz, radius, nx, ny, nz, px, py, pz, n_sub, node_o
     g_star = g_a if abs(sxa) <= abs(sxb) else g_b
     count = 0
     for kk in range(k0, k1 + 1):
-        if not pz and (kk < 0 or kk >= nz):
-            continue
-        k = _wrap(kk, nz) if pz else kk
-        dz = kk + 0.5 - cz
         for jj in range(j0, j1 + 1):
-            if not py and (jj < 0 or jj >= ny):
+            k, j, dz, dy = _cell_row(kk, jj, center, grid)
+            if k < 0 or j < 0:
                 continue
-            j = _wrap(jj, ny) if py else jj
-            dy = jj + 0.5 - cy
             base = count
             for m in range(w):
                 node_out[base + m] = 0
@@ -191,18 +210,16 @@ def _subcell_footprint(cx, cy, cz, radius, nx, ny, nz, px, py, pz, n_sub, node_o
 
 
 @njit(cache=True)
-def sphere_footprint(cx, cy, cz, radius, nx, ny, nz, px, py, pz, method, n_sub,
-                     node_out, eps_out):
+def sphere_footprint(center, radius, grid, method, n_sub, node_out, eps_out):
     """Solid fraction of one sphere at every node it touches (Fig. 2).
 
     Parameters
     ----------
-    cx, cy, cz : float, centre (lattice units, node ``i`` at ``i + 1/2``).
+    center : (cx, cy, cz) floats, the centre (lattice units, node ``i`` at ``i + 1/2``).
     radius : float, lattice units.
-    nx, ny, nz : int, grid size.
-    px, py, pz : bool, periodic axes; on a periodic axis the node offsets wrap (minimum
-        image, valid while ``ceil(2 radius) + 1 <= n``); on a wall axis the part of the sphere
-        beyond the domain is not mapped.
+    grid : (nx, ny, nz, px, py, pz), the grid size and its periodic axes; on a periodic
+        axis the node offsets wrap (minimum image, valid while ``ceil(2 radius) + 1 <=
+        n``); on a wall axis the part of the sphere beyond the domain is not mapped.
     method : int, 0 ``subcell`` (the fraction of the ``n_sub^3`` cell-centred sub-points
         with ``|x - c| < radius``, counted exactly by x lines of sub-points across the whole
         sphere, :func:`_subcell_footprint`), 1 ``distance``
@@ -217,30 +234,23 @@ def sphere_footprint(cx, cy, cz, radius, nx, ny, nz, px, py, pz, method, n_sub,
     int, number of entries written (only eps > 0 is kept), in (k, j, i) order.
     """
     if method == 0:
-        return _subcell_footprint(cx, cy, cz, radius, nx, ny, nz, px, py, pz, n_sub,
-                                  node_out, eps_out)
+        return _subcell_footprint(center, radius, grid, n_sub, node_out, eps_out)
+    cx, cy, cz = center
+    nx, ny, _, px, _, _ = grid
     count = 0
-    # cells [i, i + 1] meeting (c - r, c + r); also exactly where d < r + 1/2 is possible
-    i0 = int(np.floor(cx - radius))
-    i1 = int(np.ceil(cx + radius)) - 1
-    j0 = int(np.floor(cy - radius))
-    j1 = int(np.ceil(cy + radius)) - 1
-    k0 = int(np.floor(cz - radius))
-    k1 = int(np.ceil(cz + radius)) - 1
+    # the cells meeting (c - r, c + r): also exactly where d < r + 1/2 is possible
+    i0, i1 = _span(cx, radius)
+    j0, j1 = _span(cy, radius)
+    k0, k1 = _span(cz, radius)
     for kk in range(k0, k1 + 1):
-        if not pz and (kk < 0 or kk >= nz):
-            continue
-        k = _wrap(kk, nz) if pz else kk
-        dz = kk + 0.5 - cz
         for jj in range(j0, j1 + 1):
-            if not py and (jj < 0 or jj >= ny):
+            k, j, dz, dy = _cell_row(kk, jj, center, grid)
+            if k < 0 or j < 0:
                 continue
-            j = _wrap(jj, ny) if py else jj
-            dy = jj + 0.5 - cy
             for ii in range(i0, i1 + 1):
-                if not px and (ii < 0 or ii >= nx):
+                i = _index(ii, nx, px)
+                if i < 0:
                     continue
-                i = _wrap(ii, nx) if px else ii
                 dx = ii + 0.5 - cx
                 d = np.sqrt(dx * dx + dy * dy + dz * dz)
                 e = min(radius + 0.5 - d, 1.0)
@@ -252,8 +262,7 @@ def sphere_footprint(cx, cy, cz, radius, nx, ny, nz, px, py, pz, method, n_sub,
 
 
 @njit(cache=True, parallel=True)
-def update_footprints(positions, radii, which, offsets, counts, entry_node, entry_eps,
-                      nx, ny, nz, px, py, pz, method, n_sub):
+def update_footprints(positions, radii, which, slots, grid, method, n_sub):
     """Recompute the footprint of the particles listed in ``which`` (in parallel).
 
     Parameters
@@ -261,19 +270,21 @@ def update_footprints(positions, radii, which, offsets, counts, entry_node, entr
     positions : (n, 3) float64, centres (lattice units).
     radii : (n,) float64.
     which : (m,) int64, particles to re-map.
-    offsets : (n + 1,) int64, slot starts (slot ``p`` holds
-        ``footprint_capacity(radii[p])`` entries); counts : (n,) int64, updated in place.
-    entry_node, entry_eps : (offsets[-1],) arrays, updated in each slot.
-    nx, ny, nz, px, py, pz, method, n_sub : as :func:`sphere_footprint`.
+    slots : the entry slots ``(offsets, counts, entry_node, entry_eps)`` (module
+        docstring): (n + 1,) int64 slot starts (slot ``p`` holds
+        ``footprint_capacity(radii[p])`` entries); (n,) int64, updated in place; and
+        (offsets[-1],) int64 and float64, updated in each slot.
+    grid, method, n_sub : as :func:`sphere_footprint`.
     """
+    offsets, counts, entry_node, entry_eps = slots
     for w in prange(which.size):
         p = which[w]
         s = offsets[p]
         side = int(np.ceil(2.0 * radii[p])) + 1  # footprint_capacity(radii[p])
         e = s + side * side * side
-        counts[p] = sphere_footprint(positions[p, 0], positions[p, 1], positions[p, 2],
-                                     radii[p], nx, ny, nz, px, py, pz, method, n_sub,
-                                     entry_node[s:e], entry_eps[s:e])
+        center = (positions[p, 0], positions[p, 1], positions[p, 2])
+        counts[p] = sphere_footprint(center, radii[p], grid, method, n_sub, entry_node[s:e],
+                                     entry_eps[s:e])
 
 
 @njit(cache=True, parallel=True)
@@ -281,8 +292,8 @@ def entry_coordinates(which, offsets, counts, entry_node, nx, ny, entry_ijk):
     """Node indices ``(i, j, k)`` of the entries of the particles in ``which``.
 
     Decoding a flat node index costs two integer divisions; done here once per re-map
-    (in parallel), the per-step kernels (:func:`node_solid_velocity`,
-    :func:`particle_force_torque`) read the coordinates instead.
+    (in parallel), the per-step kernels (:func:`lbm.imb.velocity.node_solid_velocity`,
+    :func:`lbm.imb.force.particle_force_torque`) read the coordinates instead.
 
     Parameters
     ----------

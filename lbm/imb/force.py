@@ -17,15 +17,21 @@ from numba import njit, prange
 from lbm.imb.velocity import _min_image
 
 
+@njit(cache=True, inline="always")
+def _store(force, torque, p, f, t):
+    """``force[p] = f``, ``torque[p] = t``."""
+    force[p, 0], force[p, 1], force[p, 2] = f
+    torque[p, 0], torque[p, 1], torque[p, 2] = t
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
-def segment_force_torque(order, part_seg_start, part_ijk, seg_sum, positions, nx, ny, nz,
-                         px, py, pz, force, torque):
+def segment_force_torque(order, by_particle, seg_sum, positions, grid, out):
     """Force (Eq. 20) and torque (Eq. 21) of every particle from its segments' sums.
 
     ``seg_sum[s] = (sum B m_x, sum B m_y, sum B m_z, sum t B m_y, sum t B m_z)`` over the
     nodes ``t = 0 .. len - 1`` of segment ``s`` (``m`` the momentum exchange ``sum_i
-    Omega_i^s c_i``, :func:`stream_collide_imb_rows`).  Along a segment the lever arm is
-    ``r = (rx0 + t, ry, rz)`` (the minimum image taken once, at its first node), so
+    Omega_i^s c_i``, :func:`lbm.imb.step.stream_collide_imb_rows`).  Along a segment the
+    lever arm is ``r = (rx0 + t, ry, rz)`` (the minimum image taken once, at its first node), so
     ``F_d = - sum B m`` and ``T_d = - sum r x (B m)`` need only these five sums: the same
     quantities as :func:`particle_force_torque`, summed in another order.  Each particle
     adds its segments in a fixed order: the result does not depend on the thread count.
@@ -35,24 +41,24 @@ def segment_force_torque(order, part_seg_start, part_ijk, seg_sum, positions, nx
 
     Parameters
     ----------
-    order, part_seg_start, part_ijk : the particle order and the segments of each
-        particle in it (:func:`build_row_segments`).
+    order : (n,) int64, the particle order of the segments.
+    by_particle : ``(part_seg_start, part_ijk)``, the segments of each particle in that
+        order (:func:`lbm.imb.tables.build_row_segments`).
     seg_sum : (capacity, 5) float64, the segment sums of the last step, particle order.
     positions : (n, 3) float64, centres (lattice units).
-    nx, ny, nz, px, py, pz : grid size and periodic axes.
-    force, torque : (n, 3) float64, output (momentum per time step, lattice units).
+    grid : (nx, ny, nz, px, py, pz), grid size and periodic axes.
+    out : ``(force, torque)``, (n, 3) float64 each, output (momentum per time step,
+        lattice units).
     """
+    part_seg_start, part_ijk = by_particle
+    nx, ny, nz, px, py, pz = grid
+    force, torque = out  # before the prange: numba drops writes through a tuple unpacked in it
     for w in prange(order.size):
         p = order[w]
         x = positions[p, 0]
         y = positions[p, 1]
         z = positions[p, 2]
-        fx = 0.0
-        fy = 0.0
-        fz = 0.0
-        tx = 0.0
-        ty = 0.0
-        tz = 0.0
+        fx = fy = fz = tx = ty = tz = 0.0
         for s in range(part_seg_start[w], part_seg_start[w + 1]):
             sx = seg_sum[s, 0]
             sy = seg_sum[s, 1]
@@ -66,24 +72,18 @@ def segment_force_torque(order, part_seg_start, part_ijk, seg_sum, positions, nx
             tx -= ry * sz - rz * sy
             ty -= rz * sx - (rx0 * sz + seg_sum[s, 4])
             tz -= (rx0 * sy + seg_sum[s, 3]) - ry * sx
-        force[p, 0] = fx
-        force[p, 1] = fy
-        force[p, 2] = fz
-        torque[p, 0] = tx
-        torque[p, 1] = ty
-        torque[p, 2] = tz
+        _store(force, torque, p, (fx, fy, fz), (tx, ty, tz))
 
 
 @njit(cache=True, parallel=True, fastmath={"reassoc", "contract"}, error_model="numpy")
-def particle_force_torque(order, offsets, counts, entry_ijk, entry_cov, entry_b, cov_mom,
-                          positions, nx, ny, nz, px, py, pz, force, torque):
+def particle_force_torque(order, entries, cov_mom, positions, grid, out):
     """Hydrodynamic force (Eq. 20) and torque (Eq. 21) on every particle, lattice units.
 
     ``F_d = - sum_n B_{d,n} m_n`` and ``T_d = sum_n r_{d,n} x (- B_{d,n} m_n)`` with
-    ``m_n = sum_i Omega_i^s c_i`` from :func:`stream_collide_imb` and ``r`` the minimum
-    image of ``x_n - x_d``.  The forces of the ``fused`` kernel; the ``rows`` kernel sums
-    by row segments instead (:func:`segment_force_torque`), which avoids this gather of
-    ``m`` from main memory.
+    ``m_n = sum_i Omega_i^s c_i`` from :func:`lbm.imb.step.stream_collide_imb` and ``r``
+    the minimum image of ``x_n - x_d``.  The forces of the ``fused`` kernel; the ``rows``
+    kernel sums by row segments instead (:func:`segment_force_torque`), which avoids this
+    gather of ``m`` from main memory.
 
     Compiled with ``reassoc`` so that LLVM vectorises the six sums over a particle's
     entries (partial sums per vector lane, added at the end): the sums then differ from
@@ -94,25 +94,24 @@ def particle_force_torque(order, offsets, counts, entry_ijk, entry_cov, entry_b,
     Parameters
     ----------
     order : (n,) int64, a permutation of the particles, the order they are visited in
-        (:func:`spatial_order`: neighbours in space one after the other, so the gathers
-        of ``cov_mom`` walk the grid nearly in memory order; measured 0.7x the time of
-        the index order at 128^3, 35 %).  The result does not depend on it.
-    offsets, counts, entry_cov, entry_b : entries (module docstring).
-    entry_ijk : (3, offsets[-1]) int32, node coordinates (:func:`entry_coordinates`).
-    cov_mom : (3, n_cov) float64, indexed by ``entry_cov`` (the rows kernel passes the
-        flat ``node_mom`` with ``entry_node`` as ``entry_cov``).
+        (:func:`lbm.imb.tables.spatial_order`: neighbours in space one after the other,
+        so the gathers of ``cov_mom`` walk the grid nearly in memory order; measured 0.7x
+        the time of the index order at 128^3, 35 %).  The result does not depend on it.
+    entries : ``(offsets, counts, entry_ijk, entry_cov, entry_b)``: the entry slots
+        (:mod:`lbm.imb.footprint`), each entry's node coordinates
+        (:func:`lbm.imb.footprint.entry_coordinates`), covered index and B_d.
+    cov_mom : (3, n_cov) float64, indexed by ``entry_cov``.
     positions : (n, 3) float64, lattice units.
-    nx, ny, nz, px, py, pz : grid size and periodic axes.
-    force, torque : (n, 3) float64, output (momentum per time step, lattice units).
+    grid : (nx, ny, nz, px, py, pz), grid size and periodic axes.
+    out : ``(force, torque)``, (n, 3) float64 each, output (momentum per time step,
+        lattice units).
     """
+    offsets, counts, entry_ijk, entry_cov, entry_b = entries
+    nx, ny, nz, px, py, pz = grid
+    force, torque = out
     for w in prange(counts.size):
         p = order[w]
-        fx = 0.0
-        fy = 0.0
-        fz = 0.0
-        tx = 0.0
-        ty = 0.0
-        tz = 0.0
+        fx = fy = fz = tx = ty = tz = 0.0
         s = offsets[p]
         for e in range(s, s + counts[p]):
             c = entry_cov[e]
@@ -129,12 +128,7 @@ def particle_force_torque(order, offsets, counts, entry_ijk, entry_cov, entry_b,
             tx += ry * ez - rz * ey
             ty += rz * ex - rx * ez
             tz += rx * ey - ry * ex
-        force[p, 0] = fx
-        force[p, 1] = fy
-        force[p, 2] = fz
-        torque[p, 0] = tx
-        torque[p, 1] = ty
-        torque[p, 2] = tz
+        _store(force, torque, p, (fx, fy, fz), (tx, ty, tz))
 
 
 def force_to_si(force: np.ndarray, dx_m: float, dt_s: float,

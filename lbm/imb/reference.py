@@ -20,7 +20,8 @@ _HALF_DIAGONAL = 0.5 * np.sqrt(3.0)
 
 
 def sphere_footprint_reference(center, radius, shape, periodic, method, n_sub):
-    """NumPy reference of :func:`sphere_footprint`: a dense (nz, ny, nx) eps field."""
+    """NumPy reference of :func:`lbm.imb.footprint.sphere_footprint`: a dense (nz, ny, nx)
+    eps field."""
     nz, ny, nx = shape
     field = np.zeros(shape)
     lo = np.floor(np.asarray(center) - radius).astype(int)
@@ -49,8 +50,8 @@ def sphere_footprint_reference(center, radius, shape, periodic, method, n_sub):
 
 
 def build_covered_reference(offsets, counts, entry_node):
-    """NumPy reference of :func:`build_covered`: (sorted unique covered nodes, and for
-    each of them the sorted array of its entry indices)."""
+    """NumPy reference of :func:`lbm.imb.tables.build_covered`: (sorted unique covered
+    nodes, and for each of them the sorted array of its entry indices)."""
     entries = np.concatenate([np.arange(offsets[p], offsets[p] + counts[p])
                               for p in range(counts.size)] + [np.zeros(0, np.int64)])
     nodes = entry_node[entries]
@@ -73,7 +74,8 @@ def pull_reference(f_src: np.ndarray, periodic: Sequence[bool],
 
 def stream_collide_imb_reference(f_src, tau, accel, periodic, bsum, us, operator,
                                  solid=None):
-    """NumPy reference of :func:`stream_collide_imb` and :func:`stream_collide_imb_rows`.
+    """NumPy reference of :func:`lbm.imb.step.stream_collide_imb` and
+    :func:`lbm.imb.step.stream_collide_imb_rows`.
 
     Dense fields, float64 arithmetic whatever the dtype of ``f_src``.
 
@@ -81,7 +83,7 @@ def stream_collide_imb_reference(f_src, tau, accel, periodic, bsum, us, operator
     ----------
     bsum : (nz, ny, nx), sum of B_d (0 at uncovered nodes).
     us : (3, nz, ny, nx), solid velocity.
-    operator : str, one of :data:`OPERATORS`.
+    operator : str, one of :data:`lbm.imb.step.OPERATORS`.
     solid : (nz, ny, nx) or None, the voxel wall mask: bounce-back from its nodes, which
         get the rest state ``w_q`` and ``mom = 0``.
 
@@ -117,12 +119,13 @@ def stream_collide_imb_reference(f_src, tau, accel, periodic, bsum, us, operator
 
 def node_solid_state_reference(footprints, positions, velocities, omegas, shape, periodic,
                                tau, weighting):
-    """NumPy reference of :func:`node_weights` + :func:`node_solid_velocity`, dense fields.
+    """NumPy reference of :func:`lbm.imb.tables.node_weights` +
+    :func:`lbm.imb.velocity.node_solid_velocity`, dense fields.
 
     Parameters
     ----------
     footprints : list of (nz, ny, nx) eps fields, one per particle.
-    weighting : str, one of :data:`WEIGHTINGS`.
+    weighting : str, one of :data:`lbm.imb.tables.WEIGHTINGS`.
 
     Returns
     -------
@@ -157,7 +160,7 @@ def node_solid_state_reference(footprints, positions, velocities, omegas, shape,
 
 
 def particle_force_torque_reference(b_fields, mom, positions, shape, periodic):
-    """NumPy reference of :func:`particle_force_torque` with dense fields.
+    """NumPy reference of :func:`lbm.imb.force.particle_force_torque` with dense fields.
 
     Returns
     -------

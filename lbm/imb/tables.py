@@ -32,34 +32,39 @@ WEIGHTINGS: tuple[str, ...] = ("epsilon", "noble_torczynski")
 
 
 @njit(cache=True)
-def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n_cov_old,
-                  cov_start, cov_entry, cov_cursor, node_b, row_cov, nx, cov_shared,
-                  node_us):
+def build_covered(slots, entry_cov, table, n_cov_old, fields, nx):
     """Rebuild the covered-node list and its node -> entries table (serial, O(entries)).
 
     Parameters
     ----------
-    offsets, counts, entry_node : entry slots (see module docstring).
+    slots : ``(offsets, counts, entry_node)``, the entry slots (:mod:`lbm.imb.footprint`).
     entry_cov : (offsets[-1],) int64, output: covered index of each entry.
-    cov_index : (nz * ny * nx,) int32, flat grid map; the ``n_cov_old`` nodes of the
-        previous list are reset to -1 first, then the new ones set.
-    cov_node : (capacity,) int64, output: the unique covered nodes.
+    table : the covered-node table ``(cov_index, cov_node, cov_start, cov_entry,
+        cov_cursor, cov_shared)``, output:
+
+        * ``cov_index`` (nz * ny * nx,) int32, the flat grid map; the ``n_cov_old`` nodes
+          of the previous list are reset to -1 first, then the new ones set;
+        * ``cov_node`` (capacity,) int64, the unique covered nodes;
+        * ``cov_start`` (capacity + 1,) int64: the entries of covered node ``c`` are
+          ``cov_entry[cov_start[c] : cov_start[c + 1]]``, ``cov_entry`` (offsets[-1],)
+          int64;
+        * ``cov_cursor`` (capacity,) int64, work space;
+        * ``cov_shared`` (capacity,) int64, the covered indices of the shared nodes.
     n_cov_old : int, length of the previous list.
-    cov_start : (capacity + 1,) int64, output: the entries of covered node ``c`` are
-        ``cov_entry[cov_start[c] : cov_start[c + 1]]``.
-    cov_entry : (offsets[-1],) int64, output (see ``cov_start``).
-    cov_cursor : (capacity,) int64, work space.
-    node_b : (nz * ny * nx,) float64, the dense sum of B; reset to 0 at the old nodes.
-    row_cov : (nz * ny,) uint8, output: 1 where an x row holds a covered node.
+    fields : the grid fields ``(node_b, row_cov, node_us)``: (nz * ny * nx,) float64, the
+        dense sum of B, reset to 0 at the old nodes; (nz * ny,) uint8, output, 1 where an
+        x row holds a covered node; (3, nz * ny * nx) float64, the solid velocity, reset
+        to 0 at the old nodes (:func:`lbm.imb.velocity.node_solid_velocity` writes the
+        covered ones only).
     nx : int, row length.
-    cov_shared : (capacity,) int64, output: the covered indices of the shared nodes.
-    node_us : (3, nz * ny * nx) float64, the solid velocity: reset to 0 at the old nodes
-        (:func:`node_solid_velocity` writes the covered ones only).
 
     Returns
     -------
     (int, int), numbers of covered and of shared nodes.
     """
+    offsets, counts, entry_node = slots
+    cov_index, cov_node, cov_start, cov_entry, cov_cursor, cov_shared = table
+    node_b, row_cov, node_us = fields
     for c in range(n_cov_old):
         node = cov_node[c]
         cov_index[node] = -1
@@ -101,18 +106,18 @@ def build_covered(offsets, counts, entry_node, entry_cov, cov_index, cov_node, n
 
 
 @njit(cache=True)
-def build_row_segments(order, offsets, counts, entry_ijk, ny, row_seg_start, seg_i0,
-                       seg_len, seg_owner, seg_e0, seg_b0, seg_slot, part_seg_start,
-                       part_ijk):
+def build_row_segments(order, slots, entry_ijk, ny, by_row, by_particle):
     """The footprints cut into x-row segments, listed by row and by particle (serial,
     O(entries)).
 
     A *segment* is a run of one particle's entries along an x row at consecutive nodes
     ``i0 .. i0 + len - 1`` (a sphere meets a row in one run; a run that wraps round a
-    periodic x face is two segments).  The row kernel :func:`stream_collide_imb_rows`
-    sums the momentum exchange of each segment right after it has collided the row (the
-    row still in cache); :func:`segment_force_torque` adds the segments up per particle;
-    :func:`node_solid_velocity` fills the solid velocity segment by segment.
+    periodic x face is two segments).  The row kernel
+    :func:`lbm.imb.step.stream_collide_imb_rows` sums the momentum exchange of each
+    segment right after it has collided the row (the row still in cache);
+    :func:`lbm.imb.force.segment_force_torque` adds the segments up per particle;
+    :func:`lbm.imb.velocity.node_solid_velocity` fills the solid velocity segment by
+    segment.
 
     Parameters
     ----------
@@ -120,30 +125,37 @@ def build_row_segments(order, offsets, counts, entry_ijk, ny, row_seg_start, seg
         (:meth:`IMBCoupling.set_particles` lays them out in space), so that the entries
         are read in memory order and the particle order of the segments follows space
         too (a row's segments are then written near each other by the row kernel).
-    offsets, counts : entry slots (module docstring); entries are in (k, j, i) order
-        (:func:`sphere_footprint`).
-    entry_ijk : (3, offsets[-1]) int32, node coordinates (:func:`entry_coordinates`).
+    slots : ``(offsets, counts)`` of the entry slots (:mod:`lbm.imb.footprint`); entries
+        are in (k, j, i) order (:func:`lbm.imb.footprint.sphere_footprint`).
+    entry_ijk : (3, offsets[-1]) int32, node coordinates
+        (:func:`lbm.imb.footprint.entry_coordinates`).
     ny : int, grid size along y (row ``r = k * ny + j``).
-    row_seg_start : (nz * ny + 1,) int64, output: the segments of row ``r`` are
-        ``row_seg_start[r] : row_seg_start[r + 1]`` (segment indices are in row order).
-    seg_i0, seg_len : (capacity,) int32, output: first node along x, number of nodes.
-    seg_owner : (capacity,) int64, output: the particle.
-    seg_e0 : (capacity,) int64, output: entry index of the segment's first node (its
-        ``len`` entries follow it in the particle's slot).
-    seg_b0 : (capacity,) int64, output: where the segment's weights start in the
-        row-ordered copy of ``entry_b`` (:func:`segment_weights`).
-    seg_slot : (capacity,) int64, output: the segment's place in particle order, where
-        the row kernel writes its sums.
-    part_seg_start : (n + 1,) int64, output: the segments of particle ``order[w]`` hold
-        the places ``part_seg_start[w] : part_seg_start[w + 1]`` of the particle order.
-    part_ijk : (3, capacity) int32, output: ``(i0, j, k)`` of each segment, in particle
-        order.
+    by_row : the segments by row ``(row_seg_start, seg_i0, seg_len, seg_owner, seg_e0,
+        seg_b0, seg_slot)``, output:
+
+        * ``row_seg_start`` (nz * ny + 1,) int64: the segments of row ``r`` are
+          ``row_seg_start[r] : row_seg_start[r + 1]`` (segment indices are in row order);
+        * ``seg_i0``, ``seg_len`` (capacity,) int32: first node along x, number of nodes;
+        * ``seg_owner`` (capacity,) int64: the particle;
+        * ``seg_e0`` (capacity,) int64: entry index of the segment's first node (its
+          ``len`` entries follow it in the particle's slot);
+        * ``seg_b0`` (capacity,) int64: where the segment's weights start in the
+          row-ordered copy of ``entry_b`` (:func:`segment_weights`);
+        * ``seg_slot`` (capacity,) int64: the segment's place in particle order, where
+          the row kernel writes its sums.
+    by_particle : ``(part_seg_start, part_ijk)``, output: (n + 1,) int64, the segments of
+        particle ``order[w]`` hold the places ``part_seg_start[w] : part_seg_start[w +
+        1]`` of the particle order; (3, capacity) int32, ``(i0, j, k)`` of each segment,
+        in particle order.
 
     Returns
     -------
     int, the number of segments; when it exceeds ``capacity`` nothing but
     ``row_seg_start`` was written: call again with larger arrays.
     """
+    offsets, counts = slots
+    row_seg_start, seg_i0, seg_len, seg_owner, seg_e0, seg_b0, seg_slot = by_row
+    part_seg_start, part_ijk = by_particle
     n_rows = row_seg_start.size - 1
     for r in range(n_rows + 1):
         row_seg_start[r] = 0
@@ -213,8 +225,7 @@ def segment_weights(n_seg, seg_e0, seg_len, seg_b0, entry_b, seg_b):
 
 
 @njit(cache=True)
-def build_shared_table(cov_shared, n_shared, cov_start, cov_entry, entry_owner, entry_b,
-                       entry_ijk, entry_node, sh_start, sh_owner, sh_b, sh_ijk, sh_node):
+def build_shared_table(cov_shared, n_shared, cov_start, cov_entry, entries, shared):
     """Copy what the solid velocity of the shared nodes needs into contiguous arrays, after
     :func:`node_weights` (serial, O(entries of shared nodes)).
 
@@ -223,7 +234,18 @@ def build_shared_table(cov_shared, n_shared, cov_start, cov_entry, entry_owner, 
     :func:`node_weights`), and the node's ``sh_ijk[:, w]`` and flat ``sh_node[w]``: the
     per-step pass then streams these instead of gathering them from the entry slots (a
     cache miss per entry array and entry).
+
+    Parameters
+    ----------
+    cov_shared, n_shared, cov_start, cov_entry : the shared nodes and the node -> entries
+        table (:func:`build_covered`).
+    entries : ``(entry_owner, entry_b, entry_ijk, entry_node)``: per entry its particle,
+        its B_d (:func:`node_weights`), its node's ``(i, j, k)`` and flat index.
+    shared : ``(sh_start, sh_owner, sh_b, sh_ijk, sh_node)``, output, sized for
+        ``n_shared`` nodes and their entries.
     """
+    entry_owner, entry_b, entry_ijk, entry_node = entries
+    sh_start, sh_owner, sh_b, sh_ijk, sh_node = shared
     t = 0
     for w in range(n_shared):
         c = cov_shared[w]
@@ -251,14 +273,13 @@ def _weight(eps, tm, weighting):
 
 
 @njit(cache=True, parallel=True)
-def node_weights(order, offsets, counts, entry_node, entry_cov, cov_start, cov_entry,
-                 entry_eps, tau, weighting, cov_shared, n_shared, cov_bsum, entry_b, node_b):
+def node_weights(order, slots, entry_cov, entry_eps, table, tau, weighting, n_shared, out):
     """Per-node sum of B_d (modified IMB, Owen et al. 2011), after a re-map.
 
     ``B_d`` is Eq. 15 (``weighting == 0``) or Eq. 16 (``weighting == 1``) of the entry's
     eps_d.  Where overlapping particles give ``sum_d B_d > 1`` every B_d at that node is
     divided by the sum, so the node is at most fully solid.  The solid velocity is
-    :func:`node_solid_velocity`'s.
+    :func:`lbm.imb.velocity.node_solid_velocity`'s.
 
     Two parallel passes, neither with write races: (1) over particles, the entries that
     are the only one at their node (almost all of them: footprints overlap only where
@@ -269,19 +290,22 @@ def node_weights(order, offsets, counts, entry_node, entry_cov, cov_start, cov_e
     Parameters
     ----------
     order : (n,) int64, the order pass (1) visits the particles in (as in
-        :func:`particle_force_torque`; the result does not depend on it).
-    offsets, counts, entry_node : entry slots (see module docstring).
+        :func:`lbm.imb.force.particle_force_torque`; the result does not depend on it).
+    slots : ``(offsets, counts, entry_node)``, the entry slots (:mod:`lbm.imb.footprint`).
     entry_cov : (offsets[-1],) int64, covered index of each entry (:func:`build_covered`).
-    cov_start, cov_entry : the node -> entries table (:func:`build_covered`).
     entry_eps : (offsets[-1],) float64, eps_d of each entry.
+    table : ``(cov_start, cov_entry, cov_shared)``: the node -> entries table and the
+        shared covered nodes (:func:`build_covered`).
     tau : float, BGK relaxation time (Eq. 16).
     weighting : int, index in :data:`WEIGHTINGS`.
-    cov_shared, n_shared : the shared covered nodes (:func:`build_covered`).
-    cov_bsum : (>= n_cov,) float64, output: sum of B_d clipped to 1.
-    entry_b : (offsets[-1],) float64, output: the B_d actually used.
-    node_b : (nz * ny * nx,) float64, output: ``cov_bsum`` on the grid (0 elsewhere is
-        kept by :func:`build_covered`).
+    n_shared : int, the number of shared covered nodes.
+    out : ``(cov_bsum, entry_b, node_b)``, output: (>= n_cov,) float64, the sum of B_d
+        clipped to 1; (offsets[-1],) float64, the B_d actually used; (nz * ny * nx,)
+        float64, ``cov_bsum`` on the grid (0 elsewhere is kept by :func:`build_covered`).
     """
+    offsets, counts, entry_node = slots
+    cov_start, cov_entry, cov_shared = table
+    cov_bsum, entry_b, node_b = out
     tm = tau - 0.5
     for w in prange(counts.size):
         p = order[w]
