@@ -1,4 +1,4 @@
-"""Tests of the bookkeeping behind the fast IMB step (lbm/imb.py): per-entry node
+"""Tests of the bookkeeping behind the fast IMB step (lbm/imb/): per-entry node
 coordinates, the spatial visiting order and the fused-row path next to the scratch path."""
 
 from __future__ import annotations
@@ -75,3 +75,27 @@ def test_fused_rows_equal_scratch_rows():
                                               us.reshape((3,) + shape), "nbb", solid)
     # same O(1) terms summed in another order, float64
     np.testing.assert_allclose(g, ref, rtol=1e-12, atol=1e-15)
+
+
+def test_plain_rows_are_the_solver_step():
+    """Rows without a covered node are the solver's step (the functions of lbm.kernels),
+    bit for bit, on both of their paths: the scratch rows next to a wall voxel or a
+    non-periodic face and the fused rows away from them."""
+    from lbm.solver import LBMSolver
+
+    shape = (9, 10, 11)
+    solid = np.zeros(shape, dtype=np.uint8)
+    solid[4, 5, 6] = 1
+    accel = (1e-4, -2e-4, 3e-4)
+    fl = LBMSolver(shape, 0.9, periodic=(True, True, False), solid=solid, body_force=accel)
+    rng = np.random.default_rng(4)
+    fl.initialize(1.0 + 0.01 * rng.standard_normal(shape),
+                  0.02 * rng.standard_normal((3,) + shape))
+    cp = imb.IMBCoupling.from_solver(fl, subcells=3)
+    cp.set_particles([[3.2, 4.7, 2.1]], [1.3], [[0.01, 0.0, -0.01]])
+    g = np.empty_like(fl.f)
+    cp.step(fl.f, g, accel)
+    fl.step()
+    plain = cp.row_cov == 0
+    assert plain.any() and not plain.all()
+    np.testing.assert_array_equal(g[:, plain], fl.f[:, plain])
