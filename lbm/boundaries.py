@@ -43,3 +43,33 @@ def check_solid_mask(solid: object, shape: tuple[int, int, int]) -> np.ndarray:
                          f"[{solid.min()}, {solid.max()}]")
     return np.ascontiguousarray(solid, dtype=np.uint8)
 
+
+
+def plane_walls(shape: tuple[int, int, int], axis: int, lower: int = 1,
+                upper: int = 1) -> np.ndarray:
+    """Solid mask with flat walls: ``lower`` and ``upper`` solid layers normal to ``axis``.
+
+    Parameters
+    ----------
+    shape : (nz, ny, nx).
+    axis : the wall normal as a physical axis, 0 = x, 1 = y, 2 = z.
+    lower, upper : solid layers at the low and high end of that axis (>= 0).
+
+    Returns
+    -------
+    uint8 array (nz, ny, nx).  The no-slip planes lie at ``lower`` and
+    ``n - upper`` (in units of dx from the low face).
+    """
+    if axis not in (0, 1, 2):
+        raise ValueError(f"axis must be 0 (x), 1 (y) or 2 (z); got {axis!r}")
+    n = shape[2 - axis]
+    if lower < 0 or upper < 0 or lower + upper >= n:
+        raise ValueError(f"lower and upper must be >= 0 with lower + upper < {n} (the "
+                         f"number of nodes along axis {axis}); got {lower}, {upper}")
+    solid = np.zeros(shape, dtype=np.uint8)
+    index = [slice(None)] * 3
+    index[2 - axis] = slice(0, lower)
+    solid[tuple(index)] = 1
+    index[2 - axis] = slice(n - upper, n)
+    solid[tuple(index)] = 1
+    return solid
