@@ -114,8 +114,8 @@ def _loop_timed_simulation() -> type:
     class LoopTimed(CoupledSimulation):
         opened = (math.nan, math.nan)
 
-        def _open_outputs(self, resume: bool) -> Any:
-            h5 = super()._open_outputs(resume)
+        def _open_outputs(self) -> Any:
+            h5 = super()._open_outputs()
             self.opened = (time.perf_counter(), time.process_time())
             return h5
 
