@@ -16,10 +16,13 @@ import os
 import shutil
 import subprocess
 import tempfile
+import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from coupling.fracture.geometry import FractureGeometry, fluid_volume_m3, wall_distances_m
 from coupling.materials import Material
@@ -31,10 +34,14 @@ __all__ = [
     "DEFAULT_DENSITY_KG_M3",
     "DEFAULT_DIAMETER_M",
     "DEFAULT_PACKING_MATERIAL",
+    "PACK_GROW_STEPS",
+    "PACK_RELAX_STEPS",
+    "PACK_STAGES",
     "PackedState",
     "check_packing_material",
     "load_packed_state",
     "pack_fracture",
+    "packing_count",
 ]
 
 #: Default sphere diameter of the fracture scene [m] (fine proppant, 100 um).
@@ -47,6 +54,12 @@ DEFAULT_DENSITY_KG_M3: float = 2650.0
 #: friction 0.5.
 DEFAULT_PACKING_MATERIAL = Material(youngs_modulus_pa=5.0e6, poisson_ratio=0.3,
                                     restitution=0.5, friction=0.5)
+
+#: Default growth stages, DEM steps per stage and relaxation steps of :func:`pack_fracture`.
+PACK_STAGES, PACK_GROW_STEPS, PACK_RELAX_STEPS = 20, 500, 2000
+#: Default wall-clock limit of the packing run per particle DEM step [s]: 8x the slowest
+#: measured DEM rate (1.2 us per particle step, :data:`coupling.scene.cost.DEM_S_PER_PARTICLE_STEP`).
+PACKING_TIMEOUT_S_PER_PARTICLE_STEP = 1.0e-5
 
 _PACK_FORMAT_VERSION = 1
 _LIGGGHTS_BINARY = "/usr/bin/liggghts"
@@ -164,34 +177,99 @@ def load_packed_state(path: str | os.PathLike[str]) -> PackedState:
 
 def _min_image_pairs(pos: np.ndarray, lx: float, ly: float,
                      cutoff: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Pairs (i < j) closer than ``cutoff`` with minimum image in x and y: (i, j, distance)."""
-    ii: list[np.ndarray] = []
-    jj: list[np.ndarray] = []
-    dd: list[np.ndarray] = []
-    box = np.array([lx, ly])
-    for start in range(0, len(pos), 256):
-        a = pos[start:start + 256]
-        d = a[:, None, :] - pos[None, :, :]
-        d[..., :2] -= box * np.round(d[..., :2] / box)
-        r = np.linalg.norm(d, axis=-1)
-        rows = np.arange(start, start + len(a))
-        keep = (r < cutoff) & (np.arange(len(pos))[None, :] > rows[:, None])
-        i, j = np.nonzero(keep)
-        ii.append(rows[i])
-        jj.append(j)
-        dd.append(r[i, j])
-    return np.concatenate(ii), np.concatenate(jj), np.concatenate(dd)
+    """Pairs (i < j) closer than ``cutoff`` with minimum image in x and y: (i, j, distance),
+    ordered by i, then j.
+
+    A k-d tree (:class:`scipy.spatial.cKDTree`, periodic in x and y) finds the pairs in
+    O(N log N); the distances are then those of the minimum-image difference vectors."""
+    pos = np.asarray(pos, dtype=float)
+    if len(pos) < 2:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty.copy(), np.zeros(0)
+    wrapped = pos.copy()
+    wrapped[:, 0] = np.mod(wrapped[:, 0], lx)
+    wrapped[:, 1] = np.mod(wrapped[:, 1], ly)
+    wrapped[:, :2] = np.where(wrapped[:, :2] >= [lx, ly], 0.0, wrapped[:, :2])
+    wrapped[:, 2] -= wrapped[:, 2].min()
+    # z is not periodic: a box longer than the spread plus the cut-off has no close images
+    box = [lx, ly, float(wrapped[:, 2].max()) + 2.0 * cutoff + 1.0]
+    pairs = cKDTree(wrapped, boxsize=box).query_pairs(cutoff, output_type="ndarray")
+    i, j = pairs.min(axis=1), pairs.max(axis=1)
+    order = np.lexsort((j, i))
+    i, j = i[order].astype(np.int64), j[order].astype(np.int64)
+    d = pos[i] - pos[j]
+    d[:, :2] -= np.array([lx, ly]) * np.round(d[:, :2] / np.array([lx, ly]))
+    r = np.linalg.norm(d, axis=-1)
+    keep = r < cutoff
+    return i[keep], j[keep], r[keep]
+
+
+def packing_count(geometry: FractureGeometry, target_solid_fraction: float,
+                  diameter_m: float) -> int:
+    """Spheres :func:`pack_fracture` places: ``N = max(1, round(phi V_fluid / v_p))``."""
+    v_p = math.pi * diameter_m ** 3 / 6.0
+    return max(1, round(target_solid_fraction * fluid_volume_m3(geometry) / v_p))
+
+
+class _Grid:
+    """The accepted centres of the random insertion binned into cells whose diagonal is
+    shorter than the diameter d, periodic in x and y: a cell holds at most one centre of
+    spheres that do not overlap, so each cell owns one slot, and every centre closer
+    than d to a point lies within ``ceil(d / edge)`` cells of it on each axis."""
+
+    def __init__(self, geometry: FractureGeometry, diameter: float) -> None:
+        size = 0.999 * diameter / math.sqrt(3.0)
+        zlo = float(geometry.lower_z_m.min())
+        zhi = float(geometry.upper_z_m.max())
+        self.z0 = zlo
+        # whole cells along the periodic lengths, each edge <= size
+        self.shape = (math.ceil(geometry.lx_m / size), math.ceil(geometry.ly_m / size),
+                      math.ceil((zhi - zlo) / size) + 1)
+        self.edge = np.array([geometry.lx_m / self.shape[0], geometry.ly_m / self.shape[1],
+                              size])
+        self.owner = np.full(self.shape, -1, dtype=np.int64)
+        reach = [np.arange(-m, m + 1) for m in np.ceil(diameter / self.edge).astype(int)]
+        self.offsets = np.stack(np.meshgrid(*reach, indexing="ij"), axis=-1).reshape(-1, 3)
+
+    def cell(self, points: np.ndarray) -> np.ndarray:
+        """Cell indices (n, 3) of points (n, 3), x and y wrapped."""
+        c = np.floor((points - [0.0, 0.0, self.z0]) / self.edge).astype(np.int64)
+        c[:, 0] %= self.shape[0]
+        c[:, 1] %= self.shape[1]
+        np.clip(c[:, 2], 0, self.shape[2] - 1, out=c[:, 2])
+        return c
+
+    def neighbours(self, points: np.ndarray) -> np.ndarray:
+        """Indices of the accepted centres in the cells around each point, (n, cells),
+        -1 for empty cells."""
+        c = self.cell(points)[:, None, :] + self.offsets[None, :, :]
+        c[..., 0] %= self.shape[0]
+        c[..., 1] %= self.shape[1]
+        inside = (c[..., 2] >= 0) & (c[..., 2] < self.shape[2])
+        np.clip(c[..., 2], 0, self.shape[2] - 1, out=c[..., 2])
+        found = self.owner[c[..., 0], c[..., 1], c[..., 2]]
+        return np.where(inside, found, -1)
 
 
 def _random_insertion(geometry: FractureGeometry, n: int, diameter: float,
-                      rng: np.random.Generator, max_tries: int) -> np.ndarray | None:
-    """Random sequential addition of n spheres clear of both walls and of each other."""
+                      rng: np.random.Generator, max_tries: int,
+                      progress: bool = False) -> np.ndarray | None:
+    """Random sequential addition of n spheres clear of both walls and of each other.
+
+    Candidates come in batches of 256 and are taken in order, each accepted when it is
+    clear of every sphere accepted before it: those of earlier batches are looked up in a
+    cell grid (:class:`_Grid`, O(1) per candidate), those of its own batch in the
+    batch's pairwise distances, so the whole insertion is O(N) (tested against the
+    all-pairs comparison in ``tests/test_fracture.py``).  The decisions are those
+    of comparing each candidate with every accepted sphere, in the same order."""
     r = 0.5 * diameter
     lx, ly = geometry.lx_m, geometry.ly_m
     box = np.array([lx, ly])
     accepted = np.empty((n, 3))
+    grid = _Grid(geometry, diameter)
     count = 0
     tries = 0
+    bar = _bar(progress, n, "inserting spheres")
     while count < n and tries < max_tries:
         batch = 256
         tries += batch
@@ -204,19 +282,50 @@ def _random_insertion(geometry: FractureGeometry, n: int, diameter: float,
         cand = np.stack([x, y, z], axis=1)[ok]
         if len(cand) == 0:
             continue
+        # clear of the spheres of earlier batches (looked up first: it is the cheaper
+        # test, and a candidate must pass both)
+        near = grid.neighbours(cand)
+        d = accepted[np.maximum(near, 0)] - cand[:, None, :]
+        d[..., :2] -= box * np.round(d[..., :2] / box)
+        hit = (near >= 0) & (np.einsum("bkj,bkj->bk", d, d) < diameter * diameter)
+        cand = cand[~hit.any(axis=1)]
+        if len(cand) == 0:
+            continue
         dlo, dhi = wall_distances_m(geometry, cand, reach_m=r)
         cand = cand[(dlo >= r) & (dhi >= r)]
-        for p in cand:
-            if count:
-                d = accepted[:count] - p
-                d[:, :2] -= box * np.round(d[:, :2] / box)
-                if np.min(np.einsum("ij,ij->i", d, d)) < diameter * diameter:
-                    continue
-            accepted[count] = p
+        if len(cand) == 0:
+            continue
+        # and of those of this batch accepted before each
+        d = cand[:, None, :] - cand[None, :, :]
+        d[..., :2] -= box * np.round(d[..., :2] / box)
+        close = np.einsum("abj,abj->ab", d, d) < diameter * diameter
+        cells = grid.cell(cand)
+        blocked = np.zeros(len(cand), dtype=bool)
+        taken = 0
+        for k in range(len(cand)):
+            if blocked[k]:
+                continue
+            accepted[count] = cand[k]
+            grid.owner[cells[k, 0], cells[k, 1], cells[k, 2]] = count
             count += 1
+            taken += 1
             if count == n:
                 break
+            blocked |= close[k]
+        if bar is not None:
+            bar.update(taken)
+    if bar is not None:
+        bar.close()
     return accepted if count == n else None
+
+
+def _bar(progress: bool, total: int, desc: str) -> Any:
+    """A tqdm progress bar on stderr, or None."""
+    if not progress:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="", dynamic_ncols=True, leave=False)
 
 
 def _fmt(value: float) -> str:
@@ -237,14 +346,55 @@ def _write_data_file(path: Path, positions: np.ndarray, diameter: float, density
 
 
 def _read_dump(path: Path) -> dict[str, np.ndarray]:
-    text = path.read_text().splitlines()
-    for k, line in enumerate(text):
-        if line.startswith("ITEM: ATOMS"):
-            names = line.split()[2:]
-            rows = np.array([[float(w) for w in ln.split()] for ln in text[k + 1:] if ln.strip()])
-            rows = rows.reshape(-1, len(names))
-            return {name: rows[:, c] for c, name in enumerate(names)}
-    raise RuntimeError(f"{path}: no 'ITEM: ATOMS' section")
+    _, found, body = path.read_text().partition("ITEM: ATOMS")
+    if not found:
+        raise RuntimeError(f"{path}: no 'ITEM: ATOMS' section")
+    header, _, rows = body.partition("\n")
+    names = header.split()
+    values = np.array(rows.split(), dtype=float).reshape(-1, len(names))
+    return {name: values[:, c] for c, name in enumerate(names)}
+
+
+def _last_step(screen: Path) -> int:
+    """The step of the last thermo line LIGGGHTS wrote to its screen file (0: none yet)."""
+    try:
+        with screen.open("rb") as fh:
+            fh.seek(max(0, screen.stat().st_size - 4096))
+            tail = fh.read().decode(errors="replace").splitlines()
+    except OSError:
+        return 0
+    for line in reversed(tail):
+        words = line.split()
+        if len(words) > 1 and words[0].isdigit():
+            return int(words[0])
+    return 0
+
+
+def _run_child(cmd: list[str], work: Path, timeout: float, total_steps: int,
+               progress: bool) -> subprocess.CompletedProcess[str]:
+    """Run the packing deck in a child LIGGGHTS process; with ``progress``, a bar of the
+    DEM steps it has done (its thermo lines in ``screen.txt``, flushed by the deck)."""
+    bar = _bar(progress, total_steps, "packing (LIGGGHTS)")
+    deadline = time.monotonic() + timeout
+    with subprocess.Popen(cmd, cwd=work, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                          text=True) as proc:
+        while True:
+            try:
+                out, err = proc.communicate(timeout=0.5)
+                break
+            except subprocess.TimeoutExpired:
+                if time.monotonic() > deadline:
+                    proc.kill()
+                    proc.communicate()
+                    if bar is not None:
+                        bar.close()
+                    raise RuntimeError(f"LIGGGHTS packing ran past {timeout:g} s; see "
+                                       f"{work}") from None
+                if bar is not None:
+                    bar.update(_last_step(work / "screen.txt") - bar.n)
+    if bar is not None:
+        bar.close()
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
 
 
 def _liggghts_error(*paths: Path) -> str | None:
@@ -261,9 +411,10 @@ def pack_fracture(geometry: FractureGeometry, target_solid_fraction: float,
                   density_kg_m3: float = DEFAULT_DENSITY_KG_M3,
                   material: Material | None = None, seed: int = 0,
                   out_path: str | os.PathLike[str] | None = None, *,
-                  gravity_m_s2: float = 0.0, n_grow: int = 20, grow_steps: int = 500,
-                  relax_steps: int = 2000, liggghts: str = _LIGGGHTS_BINARY,
-                  timeout_s: float = 600.0) -> PackedState:
+                  gravity_m_s2: float = 0.0, n_grow: int = PACK_STAGES,
+                  grow_steps: int = PACK_GROW_STEPS, relax_steps: int = PACK_RELAX_STEPS,
+                  liggghts: str = _LIGGGHTS_BINARY,
+                  timeout_s: float | None = None, progress: bool = False) -> PackedState:
     """Fill the fracture slot with monodisperse spheres to a target solid volume fraction.
 
     ``N = round(phi V_fluid / v_p)`` spheres are placed by random sequential addition at a
@@ -299,8 +450,11 @@ def pack_fracture(geometry: FractureGeometry, target_solid_fraction: float,
         The DEM time step is a tenth of the Rayleigh time of the spheres.
     liggghts : str
         The standalone LIGGGHTS binary.
-    timeout_s : float
-        Wall-clock limit of the child process [s].
+    timeout_s : float, optional
+        Wall-clock limit of the child process [s]; default the larger of 600 s and
+        :data:`PACKING_TIMEOUT_S_PER_PARTICLE_STEP` per particle DEM step.
+    progress : bool
+        Show progress bars (tqdm, stderr) of the insertion and of the LIGGGHTS run.
 
     Returns
     -------
@@ -318,11 +472,14 @@ def pack_fracture(geometry: FractureGeometry, target_solid_fraction: float,
     material = check_packing_material(DEFAULT_PACKING_MATERIAL if material is None else material)
     seed_ = arguments.integer("seed", seed, ge=0)
     grav = arguments.real("gravity_m_s2", gravity_m_s2, ge=0)
-    timeout = arguments.real("timeout_s", timeout_s, gt=0)
     stages, steps_grow, steps_relax = (
         arguments.integer(name, value, ge=1)
         for name, value in (("n_grow", n_grow), ("grow_steps", grow_steps),
                             ("relax_steps", relax_steps)))
+    n = packing_count(geometry, phi, d)
+    timeout = (max(600.0, PACKING_TIMEOUT_S_PER_PARTICLE_STEP * n
+                   * (stages * steps_grow + steps_relax))
+               if timeout_s is None else arguments.real("timeout_s", timeout_s, gt=0))
     if d >= geometry.min_gap_m:
         raise ValueError(f"diameter_m must be smaller than the smallest wall gap "
                          f"{geometry.min_gap_m!r} m (aperture_m {geometry.aperture_m!r}), "
@@ -343,14 +500,14 @@ def pack_fracture(geometry: FractureGeometry, target_solid_fraction: float,
             f"the slot is too small for diameter_m = {d!r}: one sphere is "
             f"{v_p / volume:.4f} of the fluid volume, rounding N could miss the target by "
             f"more than 0.005 (allowed: one sphere <= 0.01 of the volume)")
-    n = max(1, round(phi * volume / v_p))
 
     # --- initial positions by random sequential addition at a reduced diameter -------------
     rng = np.random.default_rng(seed_)
     d0 = d * min(1.0, (0.12 / phi) ** (1.0 / 3.0))
     start = None
     for _ in range(8):
-        start = _random_insertion(geometry, n, d0, rng, max_tries=400 * n + 10_000)
+        start = _random_insertion(geometry, n, d0, rng, max_tries=400 * n + 10_000,
+                                  progress=progress)
         if start is not None:
             break
         d0 *= 0.9
@@ -380,11 +537,7 @@ def pack_fracture(geometry: FractureGeometry, target_solid_fraction: float,
            "-screen", "screen.txt", "-log", "log.liggghts"]
     for key, value in variables.items():
         cmd += ["-var", key, value]
-    try:
-        proc = subprocess.run(cmd, cwd=work, capture_output=True, text=True, timeout=timeout,
-                              check=False)
-    except subprocess.TimeoutExpired as exc:
-        raise RuntimeError(f"LIGGGHTS packing ran past {timeout} s; see {work}") from exc
+    proc = _run_child(cmd, work, timeout, stages * steps_grow + steps_relax, progress)
     err = _liggghts_error(work / "screen.txt", work / "log.liggghts")
     if proc.returncode != 0 or err is not None:
         raise RuntimeError(f"LIGGGHTS packing failed (exit {proc.returncode}): "

@@ -95,8 +95,8 @@ def _cache_matches(state: PackedState, scene: Scene, geometry: FractureGeometry,
 
 
 def packed_state_for_scene(scene: Scene, *, base_dir: str | os.PathLike[str] | None = None,
-                           cache_dir: str | os.PathLike[str] | None = None
-                           ) -> tuple[PackedState, Path | None]:
+                           cache_dir: str | os.PathLike[str] | None = None,
+                           progress: bool = False) -> tuple[PackedState, Path | None]:
     """The packed particles of a fracture scene and the file they came from.
 
     * ``packing.state_path`` given: load it (relative to ``base_dir``) and check that its
@@ -104,7 +104,8 @@ def packed_state_for_scene(scene: Scene, *, base_dir: str | os.PathLike[str] | N
     * otherwise, if ``cache_dir / packed_state.npz`` exists and was packed for the same
       walls, solid fraction, diameter, density, seed and material: reuse it;
     * otherwise pack with :func:`coupling.fracture.pack_fracture` (material:
-      :func:`packing_material`, no gravity) and, with a ``cache_dir``, save it there.
+      :func:`packing_material`, no gravity) and, with a ``cache_dir``, save it there;
+      ``progress`` shows its progress bars.
 
     Returns
     -------
@@ -149,7 +150,7 @@ def packed_state_for_scene(scene: Scene, *, base_dir: str | os.PathLike[str] | N
         cache.parent.mkdir(parents=True, exist_ok=True)
     state = pack_fracture(geometry, pk.solid_fraction, diameter_m=pk.diameter_m,
                           density_kg_m3=pk.density_kg_m3, material=material, seed=pk.seed,
-                          out_path=cache)
+                          out_path=cache, progress=progress)
     return state, cache
 
 
