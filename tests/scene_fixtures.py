@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import json
 from typing import Any
 
 #: A small coupled scene: 2.4 mm water box on 16^3 nodes (dx = 150 um), one quartz-like
@@ -42,3 +43,28 @@ def without_fluid(d: dict[str, Any]) -> dict[str, Any]:
     d["fluid"] = {"enabled": False}
     d["dem"] = {"dt_s": DEM_ONLY_DT_S}
     return d
+
+
+def dump_toml(d: dict[str, Any], prefix: str = "") -> str:
+    """A scene dict as TOML text: keys of plain values and lists of numbers, tables and
+    arrays of tables, to any depth (what scene dicts hold)."""
+    def value(v: Any) -> str:
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return json.dumps(v)
+        if isinstance(v, list | tuple):
+            return "[" + ", ".join(value(x) for x in v) + "]"
+        return repr(float(v)) if isinstance(v, float) else str(v)
+
+    lines = [f"{k} = {value(v)}" for k, v in d.items()
+             if not isinstance(v, dict) and not (isinstance(v, list) and v
+                                                 and isinstance(v[0], dict))]
+    for k, v in d.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, dict):
+            lines += ["", f"[{name}]", dump_toml(v, name + ".")]
+        elif isinstance(v, list) and v and isinstance(v[0], dict):
+            for item in v:
+                lines += ["", f"[[{name}]]", dump_toml(item, name + ".")]
+    return "\n".join(line for line in lines if line is not None) + "\n"

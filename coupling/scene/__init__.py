@@ -52,17 +52,27 @@ Modules
 :mod:`coupling.scene.estimates`
     the particle speed, lattice Mach and neighbour-skin estimates the pre-flight and the
     driver share;
+:mod:`coupling.scene.placement`
+    particles inside the domain and clear of each other, for all particles at once;
+:mod:`coupling.scene.liggghts_limits`
+    the limits LIGGGHTS enforces on the bundled decks (neighbour bins and lists);
+:mod:`coupling.scene.cost`
+    the work, memory, disk and wall-time estimate of a run (``emlbdem run --dry-run``)
+    and the refusal of a scene that does not fit in memory;
 :mod:`coupling.scene.parsing`
     TOML and dicts to a :class:`Scene`, and the bundled scenes;
 :mod:`coupling.scene.fracture`
     the fracture run of a scene: its packed particles and the DEM deck's variables.
 
-The names in the ``__all__`` of each of these modules but the last, and
+The names in the ``__all__`` of :mod:`~coupling.scene.cost`, :mod:`~coupling.scene.errors`,
+:mod:`~coupling.scene.estimates`, :mod:`~coupling.scene.parsing`,
+:mod:`~coupling.scene.sections` and :mod:`~coupling.scene.validation`, and
 :class:`~coupling.materials.Material`, are importable from :mod:`coupling.scene` too.
 """
 
 from coupling.materials import Material
-from coupling.scene import errors, estimates, parsing, sections, validation
+from coupling.scene import cost, errors, estimates, parsing, sections, validation
+from coupling.scene.cost import *
 from coupling.scene.errors import *
 from coupling.scene.estimates import *
 from coupling.scene.parsing import *
@@ -70,6 +80,7 @@ from coupling.scene.sections import *
 from coupling.scene.validation import *
 
 __all__ = ["Material"]
+__all__ += cost.__all__
 __all__ += errors.__all__
 __all__ += estimates.__all__
 __all__ += parsing.__all__

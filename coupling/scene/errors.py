@@ -9,6 +9,7 @@ The typed checks here word their messages for scene files (``must be a number, g
 from __future__ import annotations
 
 import math
+import operator
 from collections.abc import Iterable, Sequence
 from typing import Any
 
@@ -87,9 +88,8 @@ class _Problems:
         if not math.isfinite(value):
             self.add(path, f"must be finite, got {value!r}")
             return False
-        for bound, ok, word in ((gt, lambda v, b: v > b, ">"), (ge, lambda v, b: v >= b, ">="),
-                                (lt, lambda v, b: v < b, "<"), (le, lambda v, b: v <= b, "<=")):
-            if bound is not None and not ok(value, bound):
+        for bound, word in ((gt, ">"), (ge, ">="), (lt, "<"), (le, "<=")):
+            if bound is not None and not _COMPARE[word](value, bound):
                 self.add(path, f"must be {word} {bound:g}, got {value!r}")
                 return False
         return True
@@ -129,17 +129,21 @@ class _Problems:
         return True
 
     def vector(self, path: str, value: Any, *, positive: bool = False) -> bool:
-        if (not isinstance(value, tuple | list) or len(value) != 3
-                or any(isinstance(v, bool) or not isinstance(v, int | float) for v in value)):
+        if not isinstance(value, tuple | list) or len(value) != 3 or not all(
+                type(v) is float or (isinstance(v, int | float) and not isinstance(v, bool))
+                for v in value):
             self.add(path, f"must be a vector of 3 numbers [x, y, z], got {_show(value)}")
             return False
-        if not all(math.isfinite(v) for v in value):
+        if not all(map(math.isfinite, value)):
             self.add(path, f"must be finite, got {list(value)!r}")
             return False
         if positive and not all(v > 0 for v in value):
             self.add(path, f"every component must be > 0, got {list(value)!r}")
             return False
         return True
+
+
+_COMPARE = {">": operator.gt, ">=": operator.ge, "<": operator.lt, "<=": operator.le}
 
 
 def _show(value: Any) -> str:
@@ -157,9 +161,9 @@ def _floatify(obj: Any, names: Iterable[str], vectors: Iterable[str] = ()) -> No
     """Normalise validated numbers to float and vectors to float tuples (frozen-safe)."""
     for name in names:
         v = getattr(obj, name)
-        if isinstance(v, int | float) and not isinstance(v, bool):
-            _set(obj, name, float(v))
+        if type(v) is not float and isinstance(v, int | float) and not isinstance(v, bool):
+            object.__setattr__(obj, name, float(v))
     for name in vectors:
         v = getattr(obj, name)
         if isinstance(v, tuple | list):
-            _set(obj, name, tuple(float(x) for x in v))
+            object.__setattr__(obj, name, tuple(map(float, v)))

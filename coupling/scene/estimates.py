@@ -27,6 +27,7 @@ __all__ = [
     "mach_problem",
     "neighbor_skin_m",
     "particle_speed_estimate",
+    "startup_speed_estimate",
 ]
 
 #: Lattice speed of sound of D3Q15, c_s = 1/sqrt(3) (lattice units).
@@ -96,13 +97,35 @@ def particle_speed_estimate(s: Scene, bodies: Iterable[tuple[float, float, float
     transient can exceed the steady amplitude (up to about twice, inertia-dominated),
     which the run-time Mach guard catches.
     """
+    return _speed_estimate(s, bodies, startup=False)
+
+
+def startup_speed_estimate(s: Scene, bodies: Iterable[tuple[float, float, float, float]]
+                           ) -> float:
+    """Largest estimated particle speed [m/s] over the start of a run, from rest under the
+    applied electric field, plus the initial speed.
+
+    ``bodies`` as for :func:`particle_speed_estimate`.  With a fluid and an oscillating
+    field: :func:`lbm.analytic.peak_speed_estimate`, the steady amplitude plus the
+    start-up transient, ``min(|U| (1 + sin phi), F0 / (6 pi mu a))`` (up to twice the
+    steady amplitude when inertia dominates, ``phi -> 90 deg``); with a static field the
+    Stokes terminal speed, which the speed approaches from below; without a fluid the
+    free-acceleration bound of :func:`particle_speed_estimate`, already a start-up
+    bound.  The initial speed ``|v0|`` is added (the forced response and a coasting
+    start superpose in the linear model).
+    """
+    return _speed_estimate(s, bodies, startup=True)
+
+
+def _speed_estimate(s: Scene, bodies: Iterable[tuple[float, float, float, float]],
+                    startup: bool) -> float:
     e0 = math.hypot(*s.electric.amplitude_n_c) if s.electric is not None else 0.0
     freq = s.electric.frequency_hz if s.electric is not None else 0.0
     omega = 2.0 * math.pi * freq
     rho_f = s.fluid.density_kg_m3 if s.fluid.enabled else None
     mu = s.fluid.viscosity_pa_s if s.fluid.enabled else None
     best = 0.0
-    for diameter, rho_p, q, v0 in bodies:
+    for diameter, rho_p, q, v0 in set(bodies):  # scenes of many particles repeat a few
         a = 0.5 * diameter
         f0 = abs(q) * e0
         if f0 == 0.0:
@@ -112,8 +135,10 @@ def particle_speed_estimate(s: Scene, bodies: Iterable[tuple[float, float, float
             u = f0 / (m_p * omega) * 2.0 if omega > 0 else math.inf
         elif omega == 0.0:
             u = analytic.stokes_terminal_speed(f0, a, mu)
+        elif startup:
+            u = analytic.peak_speed_estimate(f0, omega, a, rho_p, rho_f, mu)
         else:
             u = analytic.oscillating_sphere_response(
                 f0, omega, a, rho_p, rho_f, mu).velocity_amplitude_m_s
-        best = max(best, u, v0)
+        best = max(best, u + v0 if startup else max(u, v0))
     return best

@@ -9,10 +9,13 @@ the :class:`Scene` (:mod:`coupling.scene.validation`); :func:`load_scene` and
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import difflib
+import functools
+import gc
 import tomllib
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -20,7 +23,7 @@ from typing import Any
 from coupling.materials import Material
 from coupling.scene import sections
 from coupling.scene.errors import SceneError, _join, _Problems, _show
-from coupling.scene.validation import Scene
+from coupling.scene.validation import BROKEN, Scene, check_partial
 
 __all__ = [
     "bundled_scene",
@@ -60,13 +63,20 @@ def _table(data: Any, path: str, p: _Problems, allowed: Sequence[str],
     return None if missing else kwargs
 
 
+@functools.cache
+def _keys(cls: type) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The keys of section ``cls``: all it takes and the required ones."""
+    fields_ = sections.section_fields(cls)
+    required = tuple(f.name for f in fields_ if f.default is dataclasses.MISSING
+                     and f.default_factory is dataclasses.MISSING)
+    return tuple(f.name for f in fields_), required
+
+
 def _build(cls: type, data: Any, path: str, p: _Problems,
            skip: Sequence[str] = ()) -> Any:
     """Build section dataclass ``cls`` from a table, collecting every problem into ``p``."""
-    fields_ = sections.section_fields(cls)
-    required = [f.name for f in fields_ if f.default is dataclasses.MISSING
-                and f.default_factory is dataclasses.MISSING]
-    kwargs = _table(data, path, p, [f.name for f in fields_], required, skip)
+    allowed, required = _keys(cls)
+    kwargs = _table(data, path, p, allowed, required, skip)
     if kwargs is None:
         return None
     try:
@@ -113,46 +123,38 @@ def scene_from_dict(d: Mapping[str, Any], *, source: str | None = None) -> Scene
     for key in d:
         if key not in _TOP_KEYS:
             p.add(str(key), _suggest(str(key), _TOP_KEYS))
+    # the built sections by Scene field name; BROKEN for one with problems of its own
     parts: dict[str, Any] = {}
-    blocked = False
 
     def section(name: str, cls: type, required: bool, path: str | None = None,
                 table: Mapping[str, Any] | None = None) -> None:
-        nonlocal blocked
         src = d if table is None else table
         path = path or name
         if name not in src:
             if required:
                 p.add(path, "missing (required section)")
-                blocked = True
+                parts[name] = BROKEN
             return
         obj = _build(cls, src[name], path, p)
-        if obj is None:
-            blocked = True
-        else:
-            parts[name] = obj
+        parts[name] = BROKEN if obj is None else obj
 
     # domain: the kind picks the dataclass
     dom = d.get("domain")
+    parts["domain"] = BROKEN
     if dom is None:
         p.add("domain", "missing (required section)")
-        blocked = True
     elif not isinstance(dom, Mapping):
         p.add("domain", f"must be a table (section), got {_show(dom)}")
-        blocked = True
     else:
         kind = dom.get("kind")
         kinds = ", ".join(map(repr, sections.DOMAINS))
         if kind is None:
             p.add("domain.kind", f"missing (required: one of {kinds})")
-            blocked = True
         elif kind not in sections.DOMAINS:
             p.add("domain.kind", f"unknown option {kind!r} (allowed: {kinds})")
-            blocked = True
         else:
             obj = _build(sections.DOMAINS[kind], dom, "domain", p, skip=("kind",))
-            blocked |= obj is None
-            parts["domain"] = obj
+            parts["domain"] = BROKEN if obj is None else obj
 
     section("fluid", sections.Fluid, True)
     section("lattice", sections.Lattice, False)
@@ -167,7 +169,7 @@ def scene_from_dict(d: Mapping[str, Any], *, source: str | None = None) -> Scene
     fields_ = d.get("fields", {})
     if not isinstance(fields_, Mapping):
         p.add("fields", f"must be a table (section), got {_show(fields_)}")
-        blocked = True
+        parts["electric"] = parts["magnetic"] = BROKEN
     else:
         for key in fields_:
             if key not in ("electric", "magnetic"):
@@ -175,49 +177,88 @@ def scene_from_dict(d: Mapping[str, Any], *, source: str | None = None) -> Scene
         section("electric", sections.ElectricField, False, "fields.electric", fields_)
         section("magnetic", sections.MagneticField, False, "fields.magnetic", fields_)
 
-    particles: list[sections.Particle] = []
+    # particles keep their index (key paths), BROKEN for one with problems of its own
+    particles: list[Any] = []
     raw_particles = d.get("particles", [])
     if not isinstance(raw_particles, list | tuple):
         p.add("particles", f"must be an array of tables [[particles]], got "
               f"{_show(raw_particles)}")
-        blocked = True
     else:
-        for i, item in enumerate(raw_particles):
-            obj = _build(sections.Particle, item, f"particles[{i}]", p)
-            if obj is None:
-                blocked = True
-            else:
-                particles.append(obj)
+        particles = _build_particles(raw_particles, p)
+    parts["particles"] = particles
 
-    materials: dict[str, Material] = {}
+    materials: dict[str, Any] = {}
     raw_materials = d.get("materials", {})
     if not isinstance(raw_materials, Mapping):
         p.add("materials", f"must be a table of [materials.NAME] tables, got "
               f"{_show(raw_materials)}")
-        blocked = True
     else:
         for name, item in raw_materials.items():
             obj = _build_material(item, f"materials.{name}", p)
-            if obj is None:
-                blocked = True
-            else:
-                materials[str(name)] = obj
+            materials[str(name)] = BROKEN if obj is None else obj
+    parts["materials"] = materials
 
     description = d.get("description", "")
-    if not isinstance(description, str):
+    if isinstance(description, str):
+        parts["description"] = description
+    else:
         p.add("description", f"must be a string, got {_show(description)}")
-        blocked = True
 
-    if not blocked:
+    broken = (any(v is BROKEN for v in parts.values()) or not isinstance(raw_particles,
+                                                                          list | tuple)
+              or not isinstance(raw_materials, Mapping) or BROKEN in particles
+              or BROKEN in materials.values())
+    if broken:
+        # every cross-section check whose sections could be built still runs
+        check_partial(parts, p)
+    else:
+        parts["particles"] = tuple(particles)
         try:
-            scene = Scene(particles=tuple(particles), materials=materials,
-                          description=description, **parts)
+            scene = Scene(**parts)
         except SceneError as err:
             p.items.extend(err.problems)
         else:
             if not p.items:
                 return scene
     raise SceneError(p.items, source)
+
+
+def _build_particles(raw: Sequence[Any], p: _Problems) -> list[Any]:
+    """The ``[[particles]]`` tables as :class:`~coupling.scene.sections.Particle` objects,
+    in order, :data:`~coupling.scene.validation.BROKEN` for a table with problems.
+
+    A table with the allowed keys only and the required ones goes straight to the
+    constructor (the checks of :func:`_build` minus the key checks it has passed), which
+    keeps a scene of 1e5 particles within seconds."""
+    allowed, required = (frozenset(keys) for keys in _keys(sections.Particle))
+    out: list[Any] = []
+    with _no_gc():
+        for i, item in enumerate(raw):
+            obj = None
+            if type(item) is dict and item.keys() <= allowed and required <= item.keys():
+                try:
+                    obj = sections.Particle(**{k: tuple(v) if type(v) is list else v
+                                               for k, v in item.items()})
+                except SceneError as err:
+                    p.items.extend(err.prefixed(f"particles[{i}]"))
+            else:
+                obj = _build(sections.Particle, item, f"particles[{i}]", p)
+            out.append(BROKEN if obj is None else obj)
+    return out
+
+
+@contextlib.contextmanager
+def _no_gc() -> Iterator[None]:
+    """The cyclic garbage collector paused: building 1e5 particle objects (which form no
+    cycles) otherwise triggers collections that rescan every object made so far, about a
+    quarter of the time."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 def load_scene(path: str | Path) -> Scene:

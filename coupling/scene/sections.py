@@ -9,6 +9,7 @@ sections are those of :class:`coupling.scene.validation.Scene`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ __all__ = [
     "COULOMB_K_N_M2_C2",
     "DOMAINS",
     "IMB_WEIGHTINGS",
+    "LIGGGHTS_MIN_RESTITUTION",
     "LIGGGHTS_MIN_YOUNGS_MODULUS_PA",
     "MATERIAL_KEYS",
     "PRECISIONS",
@@ -59,8 +61,13 @@ def section_fields(section: Any) -> list[dataclasses.Field[Any]]:
     constructor's order: positional ones first, then keyword-only ones.  This is the order
     of the section's keys in messages and in :meth:`~coupling.scene.validation.Scene.to_dict`.
     """
-    init = [f for f in dataclasses.fields(section) if f.init]
-    return [f for f in init if not f.kw_only] + [f for f in init if f.kw_only]
+    return list(_init_fields(section if isinstance(section, type) else type(section)))
+
+
+@functools.cache
+def _init_fields(cls: type) -> tuple[dataclasses.Field[Any], ...]:
+    init = [f for f in dataclasses.fields(cls) if f.init]
+    return tuple([f for f in init if not f.kw_only] + [f for f in init if f.kw_only])
 
 
 @dataclass(frozen=True)
@@ -358,10 +365,15 @@ class Lattice:
 
 
 #: Smallest Young's modulus LIGGGHTS 3.8 accepts in SI units without ``soft_particles``
-#: (global_properties.cpp: "youngsModulus >= 5e6 required for SI units").  It also ends the
-#: process for a negative Poisson's ratio ("0 <= poissonsRatio <= 0.5 required"), so a
-#: scene material needs ``0 <= poisson_ratio < 1/2``.
+#: (global_properties.cpp: "youngsModulus >= 5e6 required for SI units").  Its ceiling of
+#: 1e9 Pa is lifted by ``hard_particles yes``, which the bundled decks set, so real moduli
+#: run (quartz ~7e10 Pa; the DEM step is then held to the Rayleigh time of that modulus).
+#: It also ends the process for a negative Poisson's ratio ("0 <= poissonsRatio <= 0.5
+#: required"), so a scene material needs ``0 <= poisson_ratio < 1/2``.
 LIGGGHTS_MIN_YOUNGS_MODULUS_PA = 5.0e6
+#: Restitution LIGGGHTS 3.8 needs above (global_properties.cpp: "0.05 <
+#: coefficientRestitution <= 1 required").
+LIGGGHTS_MIN_RESTITUTION = 0.05
 
 
 #: Keys of a ``[materials.NAME]`` table, all required: the contact properties of a
@@ -375,8 +387,9 @@ def material_problems(values: Mapping[str, Any]) -> list[tuple[str, str]]:
 
     The ranges of :class:`coupling.materials.Material` in the words of the other scene
     checks, and what LIGGGHTS 3.8 needs on top: ``E >=``
-    :data:`LIGGGHTS_MIN_YOUNGS_MODULUS_PA` and ``0 <= nu``.  Key paths are relative to the
-    material's table, e.g. ``("poisson_ratio", "must be < 0.5, got 0.5")``.
+    :data:`LIGGGHTS_MIN_YOUNGS_MODULUS_PA`, ``0 <= nu`` and ``e >``
+    :data:`LIGGGHTS_MIN_RESTITUTION`.  Key paths are relative to the material's table,
+    e.g. ``("poisson_ratio", "must be < 0.5, got 0.5")``.
     """
     p = _Problems()
     e, nu = values["youngs_modulus_pa"], values["poisson_ratio"]
@@ -387,7 +400,11 @@ def material_problems(values: Mapping[str, Any]) -> list[tuple[str, str]]:
     if p.number("poisson_ratio", nu, lt=0.5) and nu < 0.0:
         p.add("poisson_ratio", "must be >= 0 (LIGGGHTS 3.8 refuses negative Poisson "
               f"ratios and ends the process), got {nu:g}")
-    p.number("restitution", values["restitution"], gt=0.0, le=1.0)
+    e_n = values["restitution"]
+    if (p.number("restitution", e_n, gt=0.0, le=1.0)
+            and e_n <= LIGGGHTS_MIN_RESTITUTION):
+        p.add("restitution", f"must be > {LIGGGHTS_MIN_RESTITUTION:g} (LIGGGHTS 3.8 refuses "
+              f"smaller restitution coefficients and ends the process), got {e_n:g}")
     p.number("friction", values["friction"], ge=0.0)
     return p.items
 
@@ -411,6 +428,8 @@ class Particle:
     """Initial velocity [m s^-1]."""
 
     def __post_init__(self) -> None:
+        if _plain_particle(self):
+            return
         p = _Problems()
         if p.vector("position_m", self.position_m):
             _floatify(self, (), ("position_m",))
@@ -422,6 +441,23 @@ class Particle:
             _floatify(self, (), ("velocity_m_s",))
         p.raise_if_any()
         _floatify(self, ("diameter_m", "density_kg_m3", "charge_c"))
+
+
+def _plain_particle(pt: Particle) -> bool:
+    """Whether a particle's fields are already what its checks make of them (float tuples,
+    finite floats, positive diameter and density, a non-empty material name): the
+    checks' fast path, for scenes of many particles.  A sum of finite floats that
+    overflows only sends the particle down the full checks."""
+    pos, vel = pt.position_m, pt.velocity_m_s
+    if type(pos) is not tuple or type(vel) is not tuple or len(pos) != 3 or len(vel) != 3:
+        return False
+    values = (*pos, *vel, pt.diameter_m, pt.density_kg_m3, pt.charge_c)
+    return (set(map(type, values)) == _FLOAT_TYPE and math.isfinite(sum(values))
+            and pt.diameter_m > 0.0 and pt.density_kg_m3 > 0.0
+            and type(pt.material) is str and pt.material.strip() != "")
+
+
+_FLOAT_TYPE = {float}
 
 
 @dataclass(frozen=True)

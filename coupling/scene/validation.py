@@ -11,19 +11,34 @@ numbers go to :attr:`Scene.derived`.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from types import MappingProxyType
+from types import MappingProxyType, SimpleNamespace
 from typing import Any
 
 import numpy as np
 
-from coupling.fracture import fluid_volume_m3, lattice_frame, wall_distances_m
+from coupling.fracture import fluid_volume_m3, lattice_frame
 from coupling.materials import Material
 from coupling.scene.errors import SceneError, _Problems, _set, _show
 from coupling.scene.estimates import lattice_mach, mach_problem, particle_speed_estimate
+from coupling.scene.liggghts_limits import (
+    LIGGGHTS_MAX_BINS,
+    LIGGGHTS_MAX_NEIGHBOURS,
+    dem_box_m,
+    mesh_neighbour_bound,
+    neighbour_bins,
+    particle_neighbour_problem,
+    skin_bounds_m,
+)
+from coupling.scene.placement import (
+    inside_box_problems,
+    inside_slot_problems,
+    overlap_problems,
+)
 from coupling.scene.sections import (
     BiotSavart,
     BodyForce,
@@ -40,7 +55,6 @@ from coupling.scene.sections import (
     Packing,
     Particle,
     Run,
-    Vector,
     material_problems,
     section_fields,
 )
@@ -199,19 +213,90 @@ def _check_types(scene: Scene, p: _Problems) -> None:
         p.add("description", f"must be a string, got {_show(scene.description)}")
 
 
-def _check_scene(s: Scene, p: _Problems) -> Derived | None:
-    """Cross-section checks; returns the derived numbers, or None if a problem blocks them."""
-    fluid, lat, dom = s.fluid, s.lattice, s.domain
-    extent = dom.extent_m
-    nu = fluid.kinematic_viscosity_m2_s
+class _Broken:
+    """Stands for a section that failed its own checks (its problems are already reported):
+    the cross-section checks that need it are skipped, all the others run."""
 
-    # fluid <-> lattice <-> body force
+    def __repr__(self) -> str:
+        return "<section with problems>"
+
+
+#: The placeholder of a section that could not be built (see :func:`check_partial`).
+BROKEN: Any = _Broken()
+
+
+def _usable(part: Any) -> bool:
+    return part is not None and part is not BROKEN
+
+
+def check_partial(parts: Mapping[str, Any], p: _Problems) -> None:
+    """The cross-section checks of a scene some of whose sections could not be built.
+
+    ``parts`` maps :class:`Scene` field names to the built sections, to :data:`BROKEN`
+    for a section that has problems of its own (a missing required section counts as
+    one), or leaves them out (then the field's default applies); ``particles`` is a
+    sequence and ``materials`` a mapping whose entries may be :data:`BROKEN` too.  Every
+    check whose sections are all usable runs, so that one :class:`SceneError` lists every
+    problem a scene has, not only those found before the first broken section.
+    """
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(Scene):
+        if not f.init:
+            continue
+        if f.name in parts:
+            values[f.name] = parts[f.name]
+        elif f.default is not dataclasses.MISSING:
+            values[f.name] = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            values[f.name] = f.default_factory()
+        else:
+            values[f.name] = BROKEN  # a required section: reported missing
+    values["particles"] = tuple(values["particles"])
+    view = SimpleNamespace(**values)
+    view.has_particles = bool(view.particles) or view.packing is not None
+    _check_scene(view, p)  # type: ignore[arg-type]
+
+
+def _check_scene(s: Scene, p: _Problems) -> Derived | None:
+    """Cross-section checks; returns the derived numbers, or None if a problem (or a
+    section with problems, :data:`BROKEN`) blocks them."""
+    tau, lbm_dt, nodes = _check_fluid_lattice(s, p)
+    _check_particles(s, p)
+    dem_substeps, dem_dt, em_interval = _check_dem(s, p, lbm_dt)
+    duration, step_dt, n_steps = _check_run(s, p, lbm_dt, dem_dt)
+
+    # particle speed and lattice Mach estimate
+    speed = mach = None
+    if _usable(s.fluid) and s.electric is not BROKEN:
+        speed = _speed_estimate(s)
+    if speed is not None and _usable(s.lattice) and lbm_dt is not None:
+        mach = lattice_mach(speed, lbm_dt, s.lattice.dx_m)
+        problem = mach_problem(speed, mach, s.lattice.mach_limit)
+        if problem is not None:
+            p.add("lattice.mach_limit", problem)
+
+    if p.items or duration is None or step_dt is None or speed is None:
+        return None
+    return Derived(
+        kinematic_viscosity_m2_s=s.fluid.kinematic_viscosity_m2_s, tau=tau, lbm_dt_s=lbm_dt,
+        nodes=nodes, dem_substeps=dem_substeps, dem_dt_s=dem_dt, step_dt_s=step_dt,
+        em_interval=em_interval, duration_s=duration, n_steps=n_steps,
+        particle_speed_estimate_m_s=speed, mach_estimate=mach)
+
+
+def _check_fluid_lattice(s: Scene, p: _Problems
+                         ) -> tuple[float | None, float | None, tuple[int, int, int] | None]:
+    """Fluid, lattice and body force: ``(tau, lbm_dt_s, nodes)`` (None where unknown)."""
+    fluid, lat, dom = s.fluid, s.lattice, s.domain
     tau = lbm_dt = None
     nodes: tuple[int, int, int] | None = None
+    if not _usable(fluid):
+        return tau, lbm_dt, nodes
     if fluid.enabled:
         if lat is None:
             p.add("lattice", "missing (required when fluid.enabled = true)")
-        else:
+        elif lat is not BROKEN:
+            nu = fluid.kinematic_viscosity_m2_s
             assert nu is not None
             if lat.tau is not None:
                 tau = lat.tau
@@ -223,8 +308,8 @@ def _check_scene(s: Scene, p: _Problems) -> Derived | None:
             counts: list[int] = []
             if isinstance(dom, FractureDomain):
                 counts = _fracture_nodes(p, dom, lat.dx_m)
-            else:
-                for axis, length in zip("xyz", extent, strict=True):
+            elif _usable(dom):
+                for axis, length in zip("xyz", dom.extent_m, strict=True):
                     ratio = length / lat.dx_m
                     n = round(ratio)
                     if abs(ratio - n) > _WHOLE_RTOL * max(ratio, 1.0) or n < 3:
@@ -237,14 +322,19 @@ def _check_scene(s: Scene, p: _Problems) -> Derived | None:
         if lat is not None:
             p.add("lattice", "not allowed when fluid.enabled = false (a DEM-only scene has "
                   "no lattice); remove the section")
-        if any(s.body_force.acceleration_m_s2):
+        if _usable(s.body_force) and any(s.body_force.acceleration_m_s2):
             p.add("body_force.acceleration_m_s2", "drives the fluid, but fluid.enabled = "
                   "false; remove it")
-        if s.output.fields_interval:
+        if _usable(s.output) and s.output.fields_interval:
             p.add("output.fields_interval", "must be 0 when fluid.enabled = false (there "
                   f"are no fluid fields), got {s.output.fields_interval}")
+    return tau, lbm_dt, nodes
 
-    # materials and particles
+
+def _check_particles(s: Scene, p: _Problems) -> None:
+    """Materials, particles inside the domain and clear of each other, the packing."""
+    dom = s.domain
+
     def check_material(path: str, name: str | None) -> None:
         if name is not None and name not in s.materials:
             known = ", ".join(sorted(s.materials)) or "none defined"
@@ -253,32 +343,81 @@ def _check_scene(s: Scene, p: _Problems) -> Derived | None:
     if s.particles and s.packing is not None:
         p.add("packing", "give either [[particles]] or [packing], not both")
     if s.has_particles:
-        if dom.wall_material is None:
-            p.add("domain.wall_material", "missing (required when there are particles)")
-        check_material("domain.wall_material", dom.wall_material)
+        if _usable(dom):
+            if dom.wall_material is None:
+                p.add("domain.wall_material", "missing (required when there are particles)")
+            check_material("domain.wall_material", dom.wall_material)
         if s.dem is None:
             p.add("dem", "missing (required when there are particles)")
-    for i, pt in enumerate(s.particles):
-        check_material(f"particles[{i}].material", pt.material)
+    index = [i for i, pt in enumerate(s.particles) if pt is not BROKEN]
+    for i in index:
+        check_material(f"particles[{i}].material", s.particles[i].material)
+    if index:
+        pos = np.array([s.particles[i].position_m for i in index], dtype=float)
+        radii = 0.5 * np.array([s.particles[i].diameter_m for i in index], dtype=float)
         if isinstance(dom, FractureDomain):
-            _check_in_slot(p, f"particles[{i}].position_m", pt.position_m,
-                           0.5 * pt.diameter_m, dom)
-        else:
-            _check_inside(p, f"particles[{i}].position_m", pt.position_m, 0.5 * pt.diameter_m,
-                          extent, dom.periodic)
-    _check_overlaps(p, s.particles)
-    if s.packing is not None:
+            p.items.extend(inside_slot_problems(index, pos, radii, dom.geometry))
+        elif _usable(dom):
+            p.items.extend(inside_box_problems(index, pos, radii, dom.extent_m, dom.periodic))
+        if _usable(dom):
+            p.items.extend(overlap_problems(index, pos, radii, dom.extent_m, dom.periodic))
+    if index and _usable(dom):
+        _check_liggghts(s, p, pos, 2.0 * radii)
+    elif _usable(s.packing) and s.packing.diameter_m is not None and _usable(dom):
+        d = np.array([s.packing.diameter_m])
+        _check_liggghts(s, p, None, d)
+    if _usable(s.packing):
         check_material("packing.material", s.packing.material)
-        if not isinstance(dom, FractureDomain):
+        if isinstance(dom, FractureDomain):
+            if s.packing.diameter_m is not None:
+                _check_packing_fits(p, s.packing.diameter_m, dom)
+        elif _usable(dom):
             p.add("packing", f'needs [domain] kind = "fracture" (the packer fills a fracture '
                   f'slot), got kind = "{dom.KIND}"; give [[particles]] instead')
-        elif s.packing.diameter_m is not None:
-            _check_packing_fits(p, s.packing.diameter_m, dom)
 
-    # DEM stepping
+
+def _check_liggghts(s: Scene, p: _Problems, positions: np.ndarray | None,
+                    diameters: np.ndarray) -> None:
+    """The neighbour-list limits of LIGGGHTS (:mod:`coupling.scene.liggghts_limits`) for
+    the particles' sizes in the scene's DEM box, at the smallest skin the driver may
+    choose (the most bins) and the largest (the most wall triangles)."""
+    dom = s.domain
+    dmax, dmin = float(diameters.max()), float(diameters.min())
+    skin_lo, skin_hi = skin_bounds_m(dmin)
+    box = dem_box_m(dom)
+    bins = neighbour_bins(box, dmax, skin_lo)
+    if bins > LIGGGHTS_MAX_BINS:
+        key = "domain.length_x_m" if isinstance(dom, FractureDomain) else "domain.size_m"
+        p.add(key, f"the DEM box {' x '.join(f'{b:.4g}' for b in box)} m cut into "
+              f"LIGGGHTS' neighbour bins of half the cut-off d_max + skin = "
+              f"{dmax + skin_lo:.4g} m gives {bins:.3g} bins, more than its limit "
+              f"{LIGGGHTS_MAX_BINS} (it would end the run: \"Too many neighbor bins\"); use "
+              "a smaller domain or larger particles")
+    if isinstance(dom, FractureDomain):
+        g = dom.geometry
+        spacing = (g.lx_m / g.nx_surface, g.ly_m / g.ny_surface)
+        tris = mesh_neighbour_bound(0.5 * dmax, skin_hi, spacing)
+        if tris > LIGGGHTS_MAX_NEIGHBOURS:
+            p.add("domain.surface_nx", f"a particle of diameter {dmax:.4g} m can be within "
+                  f"r + skin of up to {tris} wall triangles (vertex spacing "
+                  f"{spacing[0]:.3g} x {spacing[1]:.3g} m), more than LIGGGHTS' limit "
+                  f"{LIGGGHTS_MAX_NEIGHBOURS} (neigh_modify one: \"mesh neighbor list "
+                  "overflow\"); use fewer wall vertices (surface_nx, surface_ny)")
+    if positions is not None:
+        problem = particle_neighbour_problem(positions, diameters, skin_hi, dom.extent_m,
+                                             dom.periodic)
+        if problem is not None:
+            p.add("particles", problem)
+
+
+def _check_dem(s: Scene, p: _Problems, lbm_dt: float | None
+               ) -> tuple[int, float | None, int]:
+    """DEM stepping: ``(substeps N, dem_dt_s, em_interval k)``."""
+    fluid, dem = s.fluid, s.dem
     dem_substeps = 1
     dem_dt: float | None = None
-    dem = s.dem
+    if not _usable(fluid) or dem is BROKEN:
+        return dem_substeps, dem_dt, dem_substeps
     if dem is not None:
         if fluid.enabled:
             if dem.substeps is None and dem.dt_s is None:
@@ -311,58 +450,39 @@ def _check_scene(s: Scene, p: _Problems) -> Derived | None:
                   f"multiple of it (so EM updates fall on coupled steps), got {em_interval}")
     if dem is not None and dem_dt is not None:
         _check_rayleigh(p, s, dem_dt, dem.rayleigh_fraction_limit)
+    return dem_substeps, dem_dt, em_interval
 
-    # run duration
+
+def _check_run(s: Scene, p: _Problems, lbm_dt: float | None, dem_dt: float | None
+               ) -> tuple[float | None, float | None, int]:
+    """Run length: ``(duration_s, step_dt_s, n_steps)``."""
+    run, fluid = s.run, s.fluid
     duration: float | None = None
-    if s.run.cycles is not None:
-        freq = s.electric.frequency_hz if s.electric is not None else 0.0
-        if freq <= 0.0:
-            p.add("run.cycles", "counts periods of fields.electric, which needs "
-                  f"frequency_hz > 0 (got {'no electric field' if s.electric is None else freq}"
-                  "); give run.seconds instead")
-        else:
-            duration = s.run.cycles / freq
+    if not _usable(run):
+        return None, None, 0
+    if run.cycles is not None:
+        if s.electric is not BROKEN:
+            freq = s.electric.frequency_hz if s.electric is not None else 0.0
+            if freq <= 0.0:
+                got = "no electric field" if s.electric is None else freq
+                p.add("run.cycles", "counts periods of fields.electric, which needs "
+                      f"frequency_hz > 0 (got {got}); give run.seconds instead")
+            else:
+                duration = run.cycles / freq
     else:
-        duration = s.run.seconds
-    step_dt = lbm_dt if fluid.enabled else dem_dt
+        duration = run.seconds
+    step_dt = None
+    if _usable(fluid):
+        step_dt = lbm_dt if fluid.enabled else dem_dt
     n_steps = 0
     if duration is not None and step_dt is not None:
         n_steps = max(1, math.ceil(duration / step_dt - 1e-9))
-        if n_steps > s.run.max_steps:
+        if n_steps > run.max_steps:
             p.add("run.max_steps", f"the run needs {n_steps:.3g} coupled steps of "
                   f"{step_dt:.3g} s for {duration:.3g} s, more than max_steps = "
-                  f"{s.run.max_steps}; use a larger time step (tau further from 1/2, a "
+                  f"{run.max_steps}; use a larger time step (tau further from 1/2, a "
                   "coarser dx_m) or a shorter run, or raise run.max_steps")
-
-    # particle speed and lattice Mach estimate
-    speed = _speed_estimate(s)
-    mach = None
-    if lat is not None and lbm_dt is not None:
-        mach = lattice_mach(speed, lbm_dt, lat.dx_m)
-        problem = mach_problem(speed, mach, lat.mach_limit)
-        if problem is not None:
-            p.add("lattice.mach_limit", problem)
-
-    if p.items or duration is None or step_dt is None:
-        return None
-    return Derived(
-        kinematic_viscosity_m2_s=nu, tau=tau, lbm_dt_s=lbm_dt, nodes=nodes,
-        dem_substeps=dem_substeps, dem_dt_s=dem_dt, step_dt_s=step_dt,
-        em_interval=em_interval, duration_s=duration, n_steps=n_steps,
-        particle_speed_estimate_m_s=speed, mach_estimate=mach)
-
-
-def _check_inside(p: _Problems, path: str, pos: Vector, radius: float, extent: Vector,
-                  periodic: tuple[bool, bool, bool]) -> None:
-    bad = []
-    for axis, x, length, per in zip("xyz", pos, extent, periodic, strict=True):
-        if per:
-            if not 0.0 <= x < length:
-                bad.append(f"{axis} = {x:g} not in [0, {length:g}) (periodic)")
-        elif not radius <= x <= length - radius:
-            bad.append(f"{axis} = {x:g} not in [r, L - r] = [{radius:g}, {length - radius:g}]")
-    if bad:
-        p.add(path, "particle outside the domain: " + "; ".join(bad))
+    return duration, step_dt, n_steps
 
 
 def _fracture_nodes(p: _Problems, dom: FractureDomain, dx: float) -> list[int]:
@@ -383,26 +503,6 @@ def _fracture_nodes(p: _Problems, dom: FractureDomain, dx: float) -> list[int]:
     return [nx, ny, nz]
 
 
-def _check_in_slot(p: _Problems, path: str, pos: Vector, radius: float,
-                   dom: FractureDomain) -> None:
-    """An explicit particle of a fracture scene: x, y in the periodic cell, the sphere
-    between the walls (exact distances to the wall triangles)."""
-    bad = [f"{axis} = {x:g} not in [0, {length:g}) (periodic)"
-           for axis, x, length in zip("xy", pos[:2], (dom.length_x_m, dom.length_y_m),
-                                      strict=True) if not 0.0 <= x < length]
-    if not bad:
-        g = dom.geometry
-        zlo = float(g.lower_wall_z(pos[0], pos[1]))
-        zhi = float(g.upper_wall_z(pos[0], pos[1]))
-        dlo, dhi = wall_distances_m(g, np.array([pos]), reach_m=max(radius, 1e-300))
-        if not zlo < pos[2] < zhi or dlo[0] < radius or dhi[0] < radius:
-            bad.append(f"the sphere (z = {pos[2]:g}, radius {radius:g}) must lie between the "
-                       f"walls (z from {zlo:g} to {zhi:g} at its x, y; distances "
-                       f"{min(float(dlo[0]), radius):g} and {min(float(dhi[0]), radius):g})")
-    if bad:
-        p.add(path, "particle outside the fracture slot: " + "; ".join(bad))
-
-
 def _check_packing_fits(p: _Problems, diameter: float, dom: FractureDomain) -> None:
     """The limits of :func:`coupling.fracture.pack_fracture`, reported up front."""
     g = dom.geometry
@@ -420,29 +520,17 @@ def _check_packing_fits(p: _Problems, diameter: float, dom: FractureDomain) -> N
               f"within 0.005 of the target, got diameter {diameter:g}")
 
 
-def _check_overlaps(p: _Problems, particles: Sequence[Particle]) -> None:
-    """Explicit particles must not overlap (pairwise; explicit lists are short)."""
-    for j in range(1, len(particles)):
-        pj = particles[j]
-        for i in range(j):
-            pi = particles[i]
-            dist = math.dist(pi.position_m, pj.position_m)
-            reach = 0.5 * (pi.diameter_m + pj.diameter_m)
-            if dist < reach:
-                p.add(f"particles[{j}].position_m", f"overlaps particles[{i}] (centre "
-                      f"distance {dist:.6g} m < sum of radii {reach:.6g} m)")
-
-
 def _check_rayleigh(p: _Problems, s: Scene, dem_dt: float, fraction: float) -> None:
     """DEM step vs the Rayleigh time (:func:`lbm.analytic.rayleigh_time_step`) of the
     smallest, softest particle (cf. Eq. 13)."""
-    candidates = [(pt.material, 0.5 * pt.diameter_m, pt.density_kg_m3) for pt in s.particles]
-    if s.packing is not None and s.packing.diameter_m is not None:
-        candidates.append((s.packing.material, 0.5 * s.packing.diameter_m,
-                           s.packing.density_kg_m3))
+    candidates = {(pt.material, 0.5 * pt.diameter_m, pt.density_kg_m3)
+                  for pt in s.particles if pt is not BROKEN}
+    if _usable(s.packing) and s.packing.diameter_m is not None:
+        candidates.add((s.packing.material, 0.5 * s.packing.diameter_m,
+                        s.packing.density_kg_m3))
     times = [rayleigh_time_step(r, rho, s.materials[m].youngs_modulus_pa,
                                 s.materials[m].poisson_ratio)
-             for m, r, rho in candidates if m in s.materials]
+             for m, r, rho in candidates if _usable(s.materials.get(m))]
     if not times:
         return
     t_r = min(times)
@@ -457,8 +545,8 @@ def _speed_estimate(s: Scene) -> float:
     """:func:`particle_speed_estimate` of the particles the scene file itself describes
     (``[[particles]]`` and a ``[packing]`` with ``diameter_m``; a packing read from
     ``state_path`` is not known before the driver loads it)."""
-    bodies = [(pt.diameter_m, pt.density_kg_m3, pt.charge_c, math.hypot(*pt.velocity_m_s))
-              for pt in s.particles]
-    if s.packing is not None and s.packing.diameter_m is not None:
-        bodies.append((s.packing.diameter_m, s.packing.density_kg_m3, s.packing.charge_c, 0.0))
+    bodies = {(pt.diameter_m, pt.density_kg_m3, pt.charge_c, math.hypot(*pt.velocity_m_s))
+              for pt in s.particles if pt is not BROKEN}
+    if _usable(s.packing) and s.packing.diameter_m is not None:
+        bodies.add((s.packing.diameter_m, s.packing.density_kg_m3, s.packing.charge_c, 0.0))
     return particle_speed_estimate(s, bodies)
