@@ -41,9 +41,12 @@ from coupling.scene import (
     BoxDomain,
     FractureDomain,
     Scene,
+    SceneCost,
     SceneError,
+    estimate_cost,
     lattice_mach,
     mach_problem,
+    memory_problem,
     neighbor_skin_m,
     particle_speed_estimate,
 )
@@ -72,12 +75,13 @@ class ParticleSet:
 
 
 def scene_particles(scene: Scene, base_dir: Path | None = None,
-                    cache_dir: Path | None = None) -> ParticleSet:
+                    cache_dir: Path | None = None, *, progress: bool = False) -> ParticleSet:
     """Collect explicit or packed particles of a scene into arrays.
 
     Packed particles come from :func:`coupling.scene.fracture.packed_state_for_scene`:
     ``packing.state_path`` (relative to ``base_dir``), else a matching
-    ``packed_state.npz`` in ``cache_dir``, else a fresh packing run cached there.
+    ``packed_state.npz`` in ``cache_dir``, else a fresh packing run cached there (with
+    progress bars if ``progress``).
 
     Raises
     ------
@@ -101,7 +105,8 @@ def scene_particles(scene: Scene, base_dir: Path | None = None,
         from coupling.scene.fracture import packed_state_for_scene
 
         pk = scene.packing
-        state, _ = packed_state_for_scene(scene, base_dir=base_dir, cache_dir=cache_dir)
+        state, _ = packed_state_for_scene(scene, base_dir=base_dir, cache_dir=cache_dir,
+                                          progress=progress)
         n = state.n_particles
         return ParticleSet(
             positions_m=np.asarray(state.positions_m, dtype=float),
@@ -142,7 +147,9 @@ class CoupledSimulation:
         self.health_interval = health_interval
         self.overwrite = bool(overwrite)
         self._check_supported()  # before packing: refuse unsupported scenes before any work
-        self.particles = scene_particles(scene, self.base_dir, self.out_dir)
+        self.cost = self._check_memory()
+        self.particles = scene_particles(scene, self.base_dir, self.out_dir,
+                                         progress=self.progress)
         self._speed_estimate_m_s = self._loaded_speed_estimate()
         self._check_loaded_mach()
         d = scene.derived
@@ -183,6 +190,15 @@ class CoupledSimulation:
             problems.append(f"domain: unknown domain type {type(s.domain).__name__}")
         if problems:
             raise ValueError("scene not supported: " + "; ".join(problems))
+
+    def _check_memory(self) -> SceneCost:
+        """The scene's cost (:func:`coupling.scene.estimate_cost`), refused before anything
+        is packed or allocated when its memory does not fit in what is available."""
+        cost = estimate_cost(self.scene, base_dir=self.base_dir)
+        problem = memory_problem(cost)
+        if problem is not None:
+            raise ValueError(f"scene too large for this machine: {problem}")
+        return cost
 
     def _check_loaded_mach(self) -> None:
         """The scene's Mach pre-flight (``lattice.mach_limit``) for the particles actually
@@ -252,13 +268,21 @@ class CoupledSimulation:
             dem.declare_walls(plane=BOX_WALLS, chunk_steps=self._dem_chunks()[0])
         else:  # pragma: no cover - guarded by _check_supported
             raise TypeError(f"domain: no DEM deck for {type(s.domain).__name__}")
-        for i in range(p.n):
-            x, y, z = p.positions_m[i]
-            dem.add_sphere(x, y, z, p.diameters_m[i], p.densities_kg_m3[i])
-        for i in range(p.n):
-            if np.any(p.velocities_m_s[i]):
-                dem.set_velocity(i + 1, p.velocities_m_s[i])
+        self._insert_particles(dem, s.domain.periodic)
         self.dem = dem
+
+    def _insert_particles(self, dem: Any, periodic: tuple[bool, bool, bool]) -> None:
+        """Insert the particles (ids 1..n in scene order) at once and set their initial
+        velocities (:meth:`coupling.liggghts.Liggghts.add_spheres`)."""
+        p = self.particles
+        ids = dem.add_spheres(p.positions_m, p.diameters_m, p.densities_kg_m3,
+                              periodic=periodic)
+        if dem.natoms != p.n or not np.array_equal(ids, np.arange(1, p.n + 1)):
+            raise RuntimeError(f"LIGGGHTS holds {dem.natoms} atoms after inserting {p.n} "
+                               f"(log: {dem.log_path})")
+        moving = np.flatnonzero(np.any(p.velocities_m_s != 0.0, axis=1))
+        if moving.size:
+            dem.velocities[dem.index_of_id(moving + 1)] = p.velocities_m_s[moving]
 
     def _loaded_speed_estimate(self) -> float:
         """:func:`coupling.scene.particle_speed_estimate` [m/s] of the particles actually
@@ -286,27 +310,9 @@ class CoupledSimulation:
         dem.file(deck_path("fracture_run.in"),
                  fracture_run_variables(self.scene, lower, upper, skin_m))
         dem.declare_walls(mesh=("lower", "upper"))
-        p = self.particles
-        # Liggghts.add_sphere requires the whole sphere inside the box on every axis; in
-        # the slot x and y are periodic, so spheres may straddle the seam: insert them
-        # with the same two commands, checking only z against the box.
-        zlo, zhi = dem.box[2]
-        for i in range(p.n):
-            x, y, z = (float(c) for c in p.positions_m[i])
-            r = 0.5 * float(p.diameters_m[i])
-            if not (0.0 <= x < geometry.lx_m and 0.0 <= y < geometry.ly_m
-                    and zlo <= z - r and z + r <= zhi):
-                raise ValueError(f"particle {i + 1} at {[x, y, z]} m (radius {r} m) is not "
-                                 f"inside the DEM box (x, y periodic; z in [{zlo}, {zhi}])")
-            dem.command(f"create_atoms 1 single {x:.17g} {y:.17g} {z:.17g} units box")
-            dem.command(f"set atom {i + 1} diameter {p.diameters_m[i]:.17g} density "
-                        f"{p.densities_kg_m3[i]:.17g}")
-        if dem.natoms != p.n or not np.array_equal(dem.sorted_ids, np.arange(1, p.n + 1)):
-            raise RuntimeError(f"LIGGGHTS holds {dem.natoms} atoms after inserting {p.n} "
-                               f"(log: {dem.log_path})")
-        for i in range(p.n):
-            if np.any(p.velocities_m_s[i]):
-                dem.set_velocity(i + 1, p.velocities_m_s[i])
+        # the slot is periodic in x and y: spheres may straddle the seam, only z is
+        # checked against the box
+        self._insert_particles(dem, (True, True, False))
 
     def _lattice_origin(self) -> np.ndarray:
         """SI position [m] of the lattice frame's corner: node (k, j, i) sits at

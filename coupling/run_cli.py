@@ -1,4 +1,5 @@
-"""``emlbdem run [SCENE] [--out DIR] [--resume]``: run a scene (default: the bundled one)."""
+"""``emlbdem run [SCENE] [--out DIR] [--resume] [--dry-run]``: run a scene (default: the
+bundled one), or with ``--dry-run`` print what it would cost."""
 
 from __future__ import annotations
 
@@ -16,6 +17,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-plot", action="store_true",
                         help="skip the displacement/velocity PNG")
+    parser.add_argument("--dry-run", action="store_true",
+                        help="print the scene's cost (work, memory, disk, wall-time "
+                             "estimate) and whether it fits in memory; run nothing")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -34,6 +38,8 @@ def main(args: argparse.Namespace) -> int:
     except (SceneError, ValueError) as exc:
         print(f"emlbdem run: invalid scene {name}:\n{exc}", file=sys.stderr)
         return 2
+    if args.dry_run:
+        return _dry_run(scene, name, base)
     from coupling.driver import CoupledSimulation, SimulationError
 
     out = Path(args.out)
@@ -60,4 +66,20 @@ def main(args: argparse.Namespace) -> int:
         png = plot_particle_response(Path(summary.outputs["hdf5"]), scene,
                                      out / "particle_response.png")
         print(f"plot: {png}")
+    return 0
+
+
+def _dry_run(scene: object, name: str, base: Path | None) -> int:
+    """``--dry-run``: the cost of ``scene`` (:func:`coupling.scene.estimate_cost`); exit 0,
+    or 2 when it would be refused for its memory."""
+    from coupling.scene import estimate_cost, memory_problem
+
+    cost = estimate_cost(scene, base_dir=base)
+    print(f"emlbdem run --dry-run: {name} (nothing run)")
+    print(cost.format())
+    problem = memory_problem(cost)
+    if problem is not None:
+        print(f"emlbdem run: refused: {problem}", file=sys.stderr)
+        return 2
+    print("fits in the available memory")
     return 0
