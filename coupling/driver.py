@@ -49,6 +49,8 @@ from coupling.scene import (
     memory_problem,
     neighbor_skin_m,
     particle_speed_estimate,
+    startup_mach,
+    startup_speed_estimate,
 )
 from lbm.arguments import integer
 
@@ -209,9 +211,13 @@ class CoupledSimulation:
         if not (s.fluid.enabled and s.lattice is not None and dt is not None
                 and self.particles.n):
             return
-        speed = self._speed_estimate_m_s
-        mach = lattice_mach(speed, dt, s.lattice.dx_m)
-        problem = mach_problem(speed, mach, s.lattice.mach_limit)
+        p = self.particles
+        speeds = np.sqrt((p.velocities_m_s ** 2).sum(axis=1))
+        peak = startup_speed_estimate(self.scene, zip(
+            p.diameters_m.tolist(), p.densities_kg_m3.tolist(), p.charges_c.tolist(),
+            speeds.tolist(), strict=True))
+        mach, factor = startup_mach(s, peak, float(p.diameters_m.min()), dt, s.lattice.dx_m)
+        problem = mach_problem(peak, mach, s.lattice.mach_limit, factor)
         if problem is not None:
             raise SceneError([("lattice.mach_limit", problem + " (particles as loaded)")])
 

@@ -143,8 +143,9 @@ def test_lbm_solver_refuses_tau_at_half():
 
 
 def _charge_for_mach(target: float) -> float:
-    """Charge giving the pre-flight Mach estimate ``target`` (the estimate is linear in q)."""
-    est = scene_from_dict(scene_dict()).derived.mach_estimate
+    """Charge giving the pre-flight Mach estimate ``target`` (the start-up estimate is
+    linear in q)."""
+    est = scene_from_dict(scene_dict()).derived.startup_mach_estimate
     return 5e-16 * target / est
 
 
@@ -159,13 +160,16 @@ def test_mach_just_above_limit_refused_with_numbers():
 
 
 def test_mach_just_below_limit_runs(tmp_path):
-    """Initial speed at lattice Mach 0.099 (the estimate includes |v0|): accepted, and the
-    run completes with every recorded value finite and the particle slowed by drag."""
+    """Initial speed at a pre-flight lattice Mach 0.099 (the estimate includes |v0|):
+    accepted, and the run completes with every recorded value finite and the particle
+    slowed by drag."""
+    from coupling.scene import MACH_STARTUP_FACTOR
+
     d = scene_dict(fields={}, run={"seconds": 5 * DT_LBM_S})
-    v = 0.099 / math.sqrt(3.0) * 1.5e-4 / DT_LBM_S
+    v = 0.099 / MACH_STARTUP_FACTOR / math.sqrt(3.0) * 1.5e-4 / DT_LBM_S
     d["particles"][0].update(charge_c=0.0, velocity_m_s=[v, 0.0, 0.0])
     scene = scene_from_dict(d)
-    assert scene.derived.mach_estimate == pytest.approx(0.099, rel=1e-9)
+    assert scene.derived.startup_mach_estimate == pytest.approx(0.099, rel=1e-9)
     summary, _sim = run_scene(d, tmp_path, health_interval=1)
     assert summary.status == "completed" and summary.steps == 5
     from coupling.output import open_results
@@ -191,16 +195,33 @@ def test_huge_qe0_with_fluid_refused_by_preflight():
     assert "weaker forcing" in msg and "lattice Mach number of" in msg
 
 
-def test_transient_overshoot_stopped_by_guard(tmp_path):
-    """q E0 = 1e-6 N passes the pre-flight (steady Mach 0.077) but the start-up transient
-    overshoots the limit: the guard stops the run with the step number, the HDF5 file is
-    marked stopped and the checkpoint holds the last good (finite) state."""
+def test_transient_overshoot_refused_by_preflight():
+    """q E0 = 1e-6 N: steady Mach 0.077 under the limit, but its start-up transient
+    overshoots it (the guard stopped such a run within 20 steps); the pre-flight holds
+    the start-up estimate to the limit and refuses it."""
+    d = scene_dict(run={"seconds": 20 * DT_LBM_S})
+    d["particles"][0]["charge_c"] = 1e-15
+    with pytest.raises(SceneError) as err:
+        scene_from_dict(d)
+    assert "start-up" in problems_of(err.value)["lattice.mach_limit"]
+    d["lattice"]["mach_limit"] = 1.0
+    assert scene_from_dict(d).derived.mach_estimate < 0.1  # the steady estimate alone
+
+
+def test_guard_stops_what_the_preflight_cannot_see(tmp_path):
+    """Two spheres of opposite charge 0.2 mm apart, no applied field: the pre-flight's
+    speed estimate (the response to the applied field) is 0, but their Coulomb attraction
+    (1.4e-6 N) takes them past lattice Mach 0.1 within a few steps.  The guard stops the
+    run with the step number, the HDF5 file is marked stopped and the checkpoint holds
+    the last good (finite) state."""
     from coupling.driver import SimulationError
     from coupling.output import open_results, read_checkpoint
 
-    d = scene_dict(run={"seconds": 20 * DT_LBM_S})
-    d["particles"][0]["charge_c"] = 1e-15
-    assert scene_from_dict(d).derived.mach_estimate < 0.1
+    p0 = SMALL_CHARGED_BOX["particles"][0]
+    d = scene_dict(fields={}, run={"seconds": 20 * DT_LBM_S},
+                   particles=[dict(p0, position_m=[0.8e-3, 1.2e-3, 1.2e-3], charge_c=1e-11),
+                              dict(p0, position_m=[1.6e-3, 1.2e-3, 1.2e-3], charge_c=-1e-11)])
+    assert scene_from_dict(d).derived.startup_mach_estimate == 0.0
     with pytest.raises(SimulationError) as err:
         run_scene(d, tmp_path, health_interval=1)
     exc = err.value

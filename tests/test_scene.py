@@ -206,7 +206,7 @@ def fracture_dict() -> dict:
     d["packing"] = {"solid_fraction": 0.1, "diameter_m": 3e-4, "density_kg_m3": 2650.0,
                     "charge_c": 1e-15, "material": "quartz", "seed": 1}
     d["body_force"] = {"acceleration_m_s2": [0.5, 0.0, 0.0]}
-    d["lattice"]["dt_s"] = 5e-5   # the smaller particle moves faster: keep Mach < 0.1
+    d["lattice"]["dt_s"] = 2.5e-5  # the smaller particle moves faster: start-up Mach < 0.1
     return d
 
 

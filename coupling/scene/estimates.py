@@ -20,6 +20,10 @@ if TYPE_CHECKING:
     from coupling.scene.validation import Scene
 
 __all__ = [
+    "MACH_STARTUP_FACTOR",
+    "MACH_STARTUP_FACTOR_COARSE",
+    "RESOLVED_A_DX",
+    "RESOLVED_STEPS_PER_CYCLE",
     "SKIN_MAX_FRACTION",
     "SKIN_MIN_FRACTION",
     "SKIN_REBUILD_STEPS",
@@ -27,11 +31,32 @@ __all__ = [
     "mach_problem",
     "neighbor_skin_m",
     "particle_speed_estimate",
+    "startup_mach",
+    "startup_mach_factor",
     "startup_speed_estimate",
 ]
 
 #: Lattice speed of sound of D3Q15, c_s = 1/sqrt(3) (lattice units).
 _CS = 1.0 / math.sqrt(3.0)
+
+#: The pre-flight's factor on the lattice Mach number of :func:`startup_speed_estimate`
+#: for a resolved scene (at least :data:`RESOLVED_STEPS_PER_CYCLE` LBM steps per field
+#: period and :data:`RESOLVED_A_DX` lattice spacings per particle radius), from
+#: ``emlbdem study stability --scale ci`` (2026-12-20): over the 23 completed resolved
+#: runs of at least 0.6 field cycles, the largest particle or fluid lattice Mach number
+#: of a run was 0.69-1.004 times the start-up estimate's (median 0.88; 1.31-1.99 times
+#: the steady amplitude's, which the pre-flight used to compare); the fluid never went
+#: faster than the particle.  1.1 is the measured 1.004 with a 10 % margin.
+MACH_STARTUP_FACTOR = 1.1
+#: The same factor for a scene below that resolution: the 15 such runs peaked at
+#: 1.03-1.39 times the start-up estimate (1.11 at 5.6 steps per period, 1.39 at 2.1 with
+#: a/dx = 1.5, 1.28-1.32 at a/dx = 1, where the IMB drag is below Stokes'; 2.04-2.75
+#: times the steady amplitude).  1.55 is the measured 1.39 with an 11 % margin.
+MACH_STARTUP_FACTOR_COARSE = 1.55
+#: LBM steps per field period and particle radius in lattice spacings from which
+#: :data:`MACH_STARTUP_FACTOR` applies (:func:`startup_mach_factor`).
+RESOLVED_STEPS_PER_CYCLE = 10.0
+RESOLVED_A_DX = 1.5
 
 #: DEM steps between neighbour-list rebuilds that :func:`neighbor_skin_m` sizes the skin
 #: for at the scene's estimated particle speed.
@@ -72,14 +97,40 @@ def lattice_mach(speed_m_s: float, lbm_dt_s: float, dx_m: float) -> float:
     return abs(speed_m_s) * lbm_dt_s / dx_m / _CS
 
 
-def mach_problem(speed_m_s: float, mach: float, mach_limit: float) -> str | None:
-    """The ``lattice.mach_limit`` refusal for an estimated particle speed [m/s] whose
-    lattice Mach number is ``mach``, or None when it is within ``mach_limit``."""
+def startup_mach_factor(steps_per_cycle: float, min_radius_dx: float) -> float:
+    """The measured factor of the start-up Mach pre-flight: :data:`MACH_STARTUP_FACTOR`
+    from :data:`RESOLVED_STEPS_PER_CYCLE` LBM steps per field period (``inf`` for a
+    static field or none) and :data:`RESOLVED_A_DX` spacings per radius of the smallest
+    particle, else :data:`MACH_STARTUP_FACTOR_COARSE`."""
+    resolved = (steps_per_cycle >= RESOLVED_STEPS_PER_CYCLE
+                and min_radius_dx >= RESOLVED_A_DX)
+    return MACH_STARTUP_FACTOR if resolved else MACH_STARTUP_FACTOR_COARSE
+
+
+def startup_mach(s: Scene, speed_m_s: float, min_diameter_m: float | None,
+                 lbm_dt_s: float, dx_m: float) -> tuple[float, float]:
+    """The pre-flight's lattice Mach number of a start-up speed estimate [m/s]
+    (:func:`startup_speed_estimate`) and its factor: :func:`lattice_mach` times
+    :func:`startup_mach_factor` of the scene's field period in LBM steps and the
+    smallest particle (``min_diameter_m``; None: none known) in lattice spacings."""
+    freq = s.electric.frequency_hz if s.electric is not None else 0.0
+    steps_per_cycle = 1.0 / (freq * lbm_dt_s) if freq > 0.0 else math.inf
+    radius_dx = math.inf if min_diameter_m is None else 0.5 * min_diameter_m / dx_m
+    factor = startup_mach_factor(steps_per_cycle, radius_dx)
+    return factor * lattice_mach(speed_m_s, lbm_dt_s, dx_m), factor
+
+
+def mach_problem(speed_m_s: float, mach: float, mach_limit: float,
+                 factor: float) -> str | None:
+    """The ``lattice.mach_limit`` refusal for an estimated start-up particle speed [m/s]
+    whose pre-flight Mach number (:func:`startup_mach`, with ``factor``) is ``mach``, or
+    None when it is within ``mach_limit``."""
     if not mach > mach_limit:
         return None
-    return (f"the estimated particle speed {speed_m_s:.3g} m/s is a lattice Mach number of "
-            f"{mach:.3g} > mach_limit = {mach_limit:g}; use a smaller dt_s or tau, a "
-            "larger dx_m, or a weaker forcing")
+    return (f"the estimated start-up peak particle speed {speed_m_s:.3g} m/s, times "
+            f"{factor:g} for the measured peaks over it at this resolution, is a lattice "
+            f"Mach number of {mach:.3g} > mach_limit = {mach_limit:g}; use a smaller dt_s "
+            "or tau, a larger dx_m, or a weaker forcing")
 
 
 def particle_speed_estimate(s: Scene, bodies: Iterable[tuple[float, float, float, float]]

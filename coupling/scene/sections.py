@@ -27,6 +27,7 @@ __all__ = [
     "LIGGGHTS_MIN_YOUNGS_MODULUS_PA",
     "MATERIAL_KEYS",
     "PRECISIONS",
+    "RAYLEIGH_FRACTION_LIMIT",
     "SOLID_OPERATORS",
     "BiotSavart",
     "BodyForce",
@@ -510,6 +511,16 @@ class Packing:
         _floatify(self, ("density_kg_m3", "charge_c", "solid_fraction", "diameter_m"))
 
 
+#: Default ``dem.rayleigh_fraction_limit``, from where DEM contacts go wrong (``emlbdem
+#: study stability``, ``coupling/studies/dem_step.py``, ci map of 2026-12-20): head-on
+#: wall and pair impacts at 1 mm/s to 1 m/s, E = 1e7 and 7e10 Pa, all keep the
+#: restitution within 1 % of its value up to DEM steps of 0.45 Rayleigh times (worst
+#: -0.76 %), not at 0.5 (-1.8 %, 5.7 steps per contact), and gain energy from 1.5 on.
+#: 0.3 is that measured 0.45 with a margin of 1.5 for the contacts the head-on map does
+#: not cover (oblique, several at once, polydisperse); worst restitution error 0.24 % there.
+RAYLEIGH_FRACTION_LIMIT = 0.3
+
+
 @dataclass(frozen=True)
 class Dem:
     """DEM time stepping (LIGGGHTS velocity Verlet) and EM force update interval.
@@ -525,9 +536,9 @@ class Dem:
     em_interval: int | None = None
     """DEM steps between re-evaluations of the electromagnetic forces, k >= 1 (default N,
     once per coupled step); with a fluid, k must divide N or be a multiple of it."""
-    rayleigh_fraction_limit: float = 0.2
+    rayleigh_fraction_limit: float = RAYLEIGH_FRACTION_LIMIT
     """Largest allowed DEM time step as a fraction of the smallest particle Rayleigh time
-    (:func:`lbm.analytic.rayleigh_time_step`)."""
+    (:func:`lbm.analytic.rayleigh_time_step`); default :data:`RAYLEIGH_FRACTION_LIMIT`."""
 
     def __post_init__(self) -> None:
         p = _Problems()
@@ -707,3 +718,12 @@ class Derived:
     (unbounded acceleration)."""
     mach_estimate: float | None
     """Lattice Mach number of that speed; None without a fluid."""
+    startup_speed_estimate_m_s: float = 0.0
+    """Largest estimated particle speed over the start of the run [m s^-1]: the steady
+    amplitude plus the start-up transient from rest, plus the initial speed
+    (:func:`coupling.scene.startup_speed_estimate`)."""
+    startup_mach_estimate: float | None = None
+    """Lattice Mach number of that speed times the measured factor of
+    :func:`coupling.scene.startup_mach_factor` (the largest particle and fluid peaks over
+    it in ``emlbdem study stability``): what the pre-flight holds to
+    ``lattice.mach_limit``; None without a fluid."""

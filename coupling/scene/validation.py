@@ -24,7 +24,13 @@ import numpy as np
 from coupling.fracture import fluid_volume_m3, lattice_frame
 from coupling.materials import Material
 from coupling.scene.errors import SceneError, _Problems, _set, _show
-from coupling.scene.estimates import lattice_mach, mach_problem, particle_speed_estimate
+from coupling.scene.estimates import (
+    lattice_mach,
+    mach_problem,
+    particle_speed_estimate,
+    startup_mach,
+    startup_speed_estimate,
+)
 from coupling.scene.liggghts_limits import (
     LIGGGHTS_MAX_BINS,
     LIGGGHTS_MAX_NEIGHBOURS,
@@ -265,23 +271,28 @@ def _check_scene(s: Scene, p: _Problems) -> Derived | None:
     dem_substeps, dem_dt, em_interval = _check_dem(s, p, lbm_dt)
     duration, step_dt, n_steps = _check_run(s, p, lbm_dt, dem_dt)
 
-    # particle speed and lattice Mach estimate
-    speed = mach = None
+    # particle speeds (steady and start-up) and the lattice Mach pre-flight
+    speed = peak = mach = peak_mach = None
     if _usable(s.fluid) and s.electric is not BROKEN:
-        speed = _speed_estimate(s)
+        bodies = _bodies(s)
+        speed = particle_speed_estimate(s, bodies)
+        peak = startup_speed_estimate(s, bodies)
     if speed is not None and _usable(s.lattice) and lbm_dt is not None:
         mach = lattice_mach(speed, lbm_dt, s.lattice.dx_m)
-        problem = mach_problem(speed, mach, s.lattice.mach_limit)
+        dmin = min((b[0] for b in bodies), default=None)
+        peak_mach, factor = startup_mach(s, peak, dmin, lbm_dt, s.lattice.dx_m)
+        problem = mach_problem(peak, peak_mach, s.lattice.mach_limit, factor)
         if problem is not None:
             p.add("lattice.mach_limit", problem)
 
-    if p.items or duration is None or step_dt is None or speed is None:
+    if p.items or duration is None or step_dt is None or speed is None or peak is None:
         return None
     return Derived(
         kinematic_viscosity_m2_s=s.fluid.kinematic_viscosity_m2_s, tau=tau, lbm_dt_s=lbm_dt,
         nodes=nodes, dem_substeps=dem_substeps, dem_dt_s=dem_dt, step_dt_s=step_dt,
         em_interval=em_interval, duration_s=duration, n_steps=n_steps,
-        particle_speed_estimate_m_s=speed, mach_estimate=mach)
+        particle_speed_estimate_m_s=speed, mach_estimate=mach,
+        startup_speed_estimate_m_s=peak, startup_mach_estimate=peak_mach)
 
 
 def _check_fluid_lattice(s: Scene, p: _Problems
@@ -541,12 +552,13 @@ def _check_rayleigh(p: _Problems, s: Scene, dem_dt: float, fraction: float) -> N
               f"{fraction:g}; use more substeps (or a smaller dt_s)")
 
 
-def _speed_estimate(s: Scene) -> float:
-    """:func:`particle_speed_estimate` of the particles the scene file itself describes
-    (``[[particles]]`` and a ``[packing]`` with ``diameter_m``; a packing read from
-    ``state_path`` is not known before the driver loads it)."""
+def _bodies(s: Scene) -> set[tuple[float, float, float, float]]:
+    """The distinct ``(diameter, density, charge, initial speed)`` of the particles the
+    scene file itself describes (``[[particles]]`` and a ``[packing]`` with
+    ``diameter_m``; a packing read from ``state_path`` is not known before the driver
+    loads it), for :func:`particle_speed_estimate` and :func:`startup_speed_estimate`."""
     bodies = {(pt.diameter_m, pt.density_kg_m3, pt.charge_c, math.hypot(*pt.velocity_m_s))
               for pt in s.particles if pt is not BROKEN}
     if _usable(s.packing) and s.packing.diameter_m is not None:
         bodies.add((s.packing.diameter_m, s.packing.density_kg_m3, s.packing.charge_c, 0.0))
-    return particle_speed_estimate(s, bodies)
+    return bodies

@@ -9,25 +9,37 @@ a closed 2.4 mm box of water, driven by E(t) = E0 sin(2 pi f t) along x:
   (dx = a / (a/dx), dt from Eq. 8 at the water viscosity).
 
 For each point the **pre-flight** (the scene validation of :mod:`coupling.scene`: tau,
-the lattice Mach number of the oscillating-sphere speed estimate, the DEM step against
-the Rayleigh time -- the DEM substeps are always chosen to pass it) gives a prediction,
-and the point is then **run anyway**.  The only bypass, used by this study alone, is a
+the lattice Mach number of the start-up speed estimate, the DEM step against the
+Rayleigh time -- the DEM substeps are always chosen to pass it) gives a prediction, and
+the point is then **run anyway**.  The only bypass, used by this study alone, is a
 scene with ``lattice.mach_limit = 1.0`` (the largest the scene accepts) instead of the
 default 0.1: the pre-flight Mach refusal is lifted and the run-time guard stops only at
 lattice Mach 1, NaN, negative density or a particle leaving the box.  A point whose
 estimate exceeds Mach 1 cannot be run even so (``not_runnable``).  Each run is a child
 process (a fatal LIGGGHTS error ends its process, not the study) with a time limit.
+Each run lasts one field cycle (clipped to the scale's step range) and records the
+particle and the fluid every step, so the start-up peak is measured: the largest
+particle and fluid lattice Mach numbers over the run against the steady and the start-up
+estimates (:func:`startup_peaks`; the factors of the pre-flight's
+:func:`coupling.scene.startup_mach_factor` come from it).
 
-Outcomes: ``stable`` (completed, finite, largest particle lattice Mach observed <= 0.1),
-``exceeded`` (completed, but the observed Mach went above 0.1: the default guard would
-have stopped it), ``blew_up`` (stopped by the guard: NaN, density, Mach >= 1, left the
-box), ``crashed`` (the child died or raised something else), ``timeout``.
-Disagreements: pre-flight refused but the run was ``stable`` (conservative), or
-accepted but the run was not ``stable`` (missed).
+Outcomes: ``stable`` (completed, finite, largest particle and fluid lattice Mach
+observed <= 0.1), ``exceeded`` (completed, but the observed Mach went above 0.1: the
+default guard would have stopped it), ``blew_up`` (stopped by the guard: NaN, density,
+Mach >= 1, left the box), ``crashed`` (the child died or raised something else),
+``timeout``.  Disagreements: pre-flight refused but the run was ``stable``
+(conservative), or accepted but the run was not ``stable`` (missed).
 
-Writes ``stability.csv``, ``stability_qE0_f.png``, ``stability_tau_a_dx.png`` and
-``stability.md`` into ``--out``.  ``--scale ci`` (5 x 5 and 6 x 4 points, at most 60
-steps each) takes about 5-10 minutes on the shared 2-core machine.
+A third map, :mod:`coupling.studies.dem_step`, measures where the DEM step goes wrong
+against the Rayleigh time (head-on impacts; the scene's default
+``dem.rayleigh_fraction_limit`` comes from it).
+
+Writes ``stability.csv``, ``stability_dem.csv``, ``stability_qE0_f.png``,
+``stability_tau_a_dx.png``, ``stability.md`` and ``stability_summary.json`` (the
+measured start-up peaks and DEM-step limit, the source of
+``tests/regression/stability_ci.json``) into ``--out``.  ``--scale ci`` (5 x 5
+and 6 x 4 points of at most 160 steps, 176 impacts) took 10 minutes on the shared 2-core
+machine under load (2026-12-20).
 """
 
 from __future__ import annotations
@@ -45,6 +57,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from coupling.studies import dem_step
 from lbm.arguments import integer
 
 #: Default lattice Mach limit (scene default) and the study's bypass value.
@@ -55,7 +68,8 @@ BOX_M = 2.4e-3
 DIAMETER_M = 6e-4
 RHO_F, MU = 1000.0, 1e-3
 YOUNG_PA = 1e7
-#: DEM step fraction of the Rayleigh time used to choose the substeps (limit 0.2).
+#: DEM step fraction of the Rayleigh time used to choose the substeps (under the scene's
+#: default limit, coupling.scene.RAYLEIGH_FRACTION_LIMIT).
 RAYLEIGH_FRACTION = 0.15
 E0_N_C = 1e9
 
@@ -64,7 +78,7 @@ SCALES: dict[str, dict[str, Any]] = {
            "freqs_hz": [10.0, 25.0, 50.0, 100.0, 200.0],
            "taus": [0.505, 0.55, 0.62, 0.8, 1.2, 2.0],
            "a_dx": [1.0, 1.5, 2.0, 3.0],
-           "max_steps": 60, "min_steps": 20, "timeout_s": 300,
+           "max_steps": 160, "min_steps": 20, "timeout_s": 300,
            "warmup_timeout_s": 900},
     "paper": {"forces_n": [3e-8, 1e-7, 3e-7, 1e-6, 3e-6, 1e-5, 3e-5, 1e-4],
               "freqs_hz": [5.0, 10.0, 25.0, 50.0, 100.0, 200.0, 500.0],
@@ -96,6 +110,11 @@ class Point:
     preflight_reason: str = ""
     outcome: str = ""
     max_particle_mach: float | None = None
+    max_fluid_mach: float | None = None
+    mach_steady: float | None = None
+    mach_startup: float | None = None
+    cycles_run: float | None = None
+    radius_dx: float | None = None
     steps_run: int = 0
     steps_planned: int = 0
     steps_per_cycle: float | None = None
@@ -135,7 +154,8 @@ def point_scene(force_n: float, freq_hz: float, tau: float, a_dx: float,
         "dem": {"substeps": substeps},
         "fields": {"electric": {"amplitude_n_c": [E0_N_C, 0.0, 0.0], "frequency_hz": freq_hz}},
         "run": {"seconds": steps * dt},
-        "output": {"particles_interval": 1},
+        # every step: the peak particle and fluid speeds of the start-up are measured
+        "output": {"particles_interval": 1, "fields_interval": 1},
     }
 
 
@@ -162,7 +182,7 @@ def preflight(point: Point, params: dict[str, Any]) -> dict[str, Any] | None:
     try:
         s = scene_from_dict(d)
         point.preflight = "accepted"
-        point.mach_estimate = s.derived.mach_estimate
+        point.mach_estimate = s.derived.startup_mach_estimate
         point.steps_planned = s.derived.n_steps
     except SceneError as exc:
         point.preflight = "refused"
@@ -174,10 +194,25 @@ def preflight(point: Point, params: dict[str, Any]) -> dict[str, Any] | None:
         point.outcome = "not_runnable"
         point.detail = "; ".join(f"{k}: {m}" for k, m in exc.problems)
         return None
-    point.mach_estimate = s.derived.mach_estimate
+    point.mach_estimate = s.derived.startup_mach_estimate
     point.steps_planned = s.derived.n_steps
     point.steps_per_cycle = 1.0 / (s.derived.lbm_dt_s * params["freq_hz"])
+    point.mach_steady, point.mach_startup = _estimate_machs(s)
+    point.radius_dx = params["a_dx"]
     return bypass
+
+
+def _estimate_machs(scene: Any) -> tuple[float, float]:
+    """Lattice Mach numbers of the steady amplitude and of the start-up peak estimate
+    (:func:`coupling.scene.particle_speed_estimate`,
+    :func:`coupling.scene.startup_speed_estimate`) of a point's sphere, without the
+    pre-flight's margin."""
+    from coupling.scene import lattice_mach, particle_speed_estimate, startup_speed_estimate
+
+    bodies = [(pt.diameter_m, pt.density_kg_m3, pt.charge_c, 0.0) for pt in scene.particles]
+    dt, dx = scene.derived.lbm_dt_s, scene.lattice.dx_m
+    return (lattice_mach(particle_speed_estimate(scene, bodies), dt, dx),
+            lattice_mach(startup_speed_estimate(scene, bodies), dt, dx))
 
 
 def _child(spec_path: str) -> None:
@@ -204,19 +239,25 @@ def _child(spec_path: str) -> None:
     res["wall_s"] = time.perf_counter() - t0
     with open_results(out / "results.h5") as h5:
         vel = h5["particles/velocity_m_s"][...]
-    finite = bool(np.isfinite(vel).all())
+        # the fluid's largest speed of each recorded step, one record at a time
+        u_max = [float(np.sqrt((u.astype(float) ** 2).sum(axis=0)).max())
+                 for u in h5["fields/u"]] if "fields/u" in h5 else []
+    finite = bool(np.isfinite(vel).all()) and all(map(math.isfinite, u_max))
     speed = float(np.sqrt((vel ** 2).sum(axis=-1)).max()) if vel.size and finite else math.nan
     d = scene.derived
     res["max_particle_mach"] = lattice_mach(speed, d.lbm_dt_s, scene.lattice.dx_m)
+    res["max_fluid_mach"] = (lattice_mach(max(u_max), d.lbm_dt_s, scene.lattice.dx_m)
+                             if u_max and finite else math.nan)
     # the step that tripped the guard is not recorded; take its Mach from the message
     tripped = re.search(r"lattice Mach ([0-9.eE+-]+) >", res["detail"])
     if tripped:
         res["max_particle_mach"] = max(float(tripped.group(1)),
                                        res["max_particle_mach"]
                                        if math.isfinite(res["max_particle_mach"]) else 0.0)
+    res["cycles_run"] = res["steps_run"] * d.lbm_dt_s * scene.electric.frequency_hz
     if res["outcome"] == "completed":
-        res["outcome"] = ("stable" if finite and res["max_particle_mach"] <= MACH_LIMIT
-                          else "exceeded")
+        peak = max(res["max_particle_mach"], res["max_fluid_mach"])
+        res["outcome"] = "stable" if finite and peak <= MACH_LIMIT else "exceeded"
     Path(spec["result"]).write_text(json.dumps(res))
 
 
@@ -247,6 +288,8 @@ def run_point(point: Point, scene: dict[str, Any], work: Path, timeout_s: float,
         point.outcome = res["outcome"]
         point.steps_run = res["steps_run"]
         point.max_particle_mach = res["max_particle_mach"]
+        point.max_fluid_mach = res["max_fluid_mach"]
+        point.cycles_run = res["cycles_run"]
         point.detail = res["detail"]
         return point
     tail = (proc.stderr or "").strip().splitlines()[-1:] or [""]
@@ -310,7 +353,60 @@ def plot_map(points: list[Point], path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def write_markdown(points: list[Point], path: Path, scale: str, wall_s: float) -> None:
+#: Shortest run, in field cycles, whose peak counts in :func:`startup_peaks`: the first
+#: maximum of the speed of a sphere started from rest comes within half a cycle, at
+#: ``(phi + 90 deg) / 360 deg`` (:func:`lbm.analytic.peak_speed_estimate`).
+STARTUP_MIN_CYCLES = 0.6
+
+
+def startup_peaks(points: list[Point]) -> dict[str, Any]:
+    """The observed start-up peak against the pre-flight's estimates, over the completed
+    runs that lasted :data:`STARTUP_MIN_CYCLES` or more.
+
+    The peak is the larger of the particle and the fluid lattice Mach number over the
+    run; ``over_steady`` divides it by the Mach number of the steady amplitude,
+    ``over_startup`` by that of the start-up estimate
+    (:func:`coupling.scene.startup_speed_estimate`).  Returns ``{"n": count,
+    "over_steady": stats, "over_startup": stats, "resolved": group, "coarse": group}``
+    with ``stats = {"min", "median", "max", "worst"}`` (``worst``: the point of the
+    largest ratio, as ``map x y``) and each group ``{"n", "over_steady",
+    "over_startup"}`` over the runs of at least
+    :data:`coupling.scene.RESOLVED_STEPS_PER_CYCLE` steps per field period and
+    :data:`coupling.scene.RESOLVED_A_DX` spacings per radius, or the others: the two
+    factors of :func:`coupling.scene.startup_mach_factor` come from their maxima.
+    """
+    from coupling.scene import RESOLVED_A_DX, RESOLVED_STEPS_PER_CYCLE
+
+    rows = []
+    for p in points:
+        if (p.outcome in ("stable", "exceeded") and p.cycles_run is not None
+                and p.cycles_run >= STARTUP_MIN_CYCLES and p.mach_steady and p.mach_startup
+                and p.max_particle_mach is not None and p.max_fluid_mach is not None):
+            peak = max(p.max_particle_mach, p.max_fluid_mach)
+            resolved = ((p.steps_per_cycle or 0.0) >= RESOLVED_STEPS_PER_CYCLE
+                        and (p.radius_dx or 0.0) >= RESOLVED_A_DX)
+            rows.append((p, peak / p.mach_steady, peak / p.mach_startup, resolved))
+
+    def stats(group: list[tuple[Any, ...]]) -> dict[str, Any]:
+        out: dict[str, Any] = {"n": len(group)}
+        for k, name in ((1, "over_steady"), (2, "over_startup")):
+            if not group:
+                out[name] = {}
+                continue
+            values = sorted(r[k] for r in group)
+            worst = max(group, key=lambda r: r[k])[0]
+            out[name] = {"min": values[0], "median": values[len(values) // 2],
+                         "max": values[-1], "worst": f"{worst.map} {worst.x:g} {worst.y:g}"}
+        return out
+
+    result = stats(rows)
+    result["resolved"] = stats([r for r in rows if r[3]])
+    result["coarse"] = stats([r for r in rows if not r[3]])
+    return result
+
+
+def write_markdown(points: list[Point], path: Path, scale: str, wall_s: float,
+                   dem_points: list[dem_step.DemPoint] | None = None) -> None:
     lines = [f"# Stability map (scale {scale}, {wall_s:.0f} s)", "",
              ("Pre-flight: the scene validation at the default lattice.mach_limit = "
               f"{MACH_LIMIT}. Runs: the same scene with lattice.mach_limit = "
@@ -345,8 +441,32 @@ def write_markdown(points: list[Point], path: Path, scale: str, wall_s: float) -
                                   for p in under)]
         lines.append("")
     lines += [("conservative: refused, yet the run stayed below the limit; missed: accepted, "
-               "yet the run exceeded the limit or blew up (the start-up transient of a sphere "
-               "starting from rest can exceed the steady amplitude the pre-flight uses)."), ""]
+               "yet the run exceeded the limit or blew up."), ""]
+    peaks = startup_peaks(points)
+    lines += ["## Start-up peak against the pre-flight estimate", "",
+              (f"Completed runs of at least {STARTUP_MIN_CYCLES} field cycles: {peaks['n']}. "
+               "Peak: the larger of the particle and the fluid lattice Mach number over the "
+               "run, divided by the Mach number of the steady amplitude (over_steady) and of "
+               "the start-up estimate (over_startup, lbm.analytic.peak_speed_estimate)."), "",
+              "| runs | n | ratio | min | median | max | worst point |",
+              "|---|---|---|---|---|---|---|"]
+    for group, st_group in (("all", peaks), ("resolved", peaks["resolved"]),
+                            ("coarse", peaks["coarse"])):
+        for name in ("over_steady", "over_startup"):
+            st = st_group[name]
+            if st:
+                lines.append(f"| {group} | {st_group['n']} | {name} | {st['min']:.3g} | "
+                             f"{st['median']:.3g} | {st['max']:.4g} | {st['worst']} |")
+    lines += ["", "| map | x | y | steady | start-up | particle peak | fluid peak | cycles |",
+              "|---|---|---|---|---|---|---|---|"]
+    for p in points:
+        if p.cycles_run is not None and p.max_fluid_mach is not None and p.mach_steady:
+            lines.append(f"| {p.map} | {p.x:g} | {p.y:g} | {p.mach_steady:.3g} | "
+                         f"{p.mach_startup:.3g} | {p.max_particle_mach:.3g} | "
+                         f"{p.max_fluid_mach:.3g} | {p.cycles_run:.2f} |")
+    lines.append("")
+    if dem_points:
+        lines += dem_step.markdown(dem_points)
     path.write_text("\n".join(lines))
 
 
@@ -374,12 +494,17 @@ def run_study(out: Path, scale_name: str, workers: int = 1) -> list[Point]:
             p = fut.result()
             print(f"{p.map} {p.x_name}={p.x:g} {p.y_name}={p.y:g}: pre-flight {p.preflight}, "
                   f"{p.outcome} ({p.wall_s:.1f} s)", file=sys.stderr, flush=True)
+    dem_points = dem_step.run_map(out, scale_name)
+    (out / "stability_summary.json").write_text(json.dumps(
+        {"scale": scale_name, "startup_peak": startup_peaks(points),
+         "dem_step": dem_step.summary(dem_points)}, indent=2) + "\n")
     wall = time.perf_counter() - t0
     write_csv(points, out / "stability.csv")
+    dem_step.write_csv(dem_points, out / "stability_dem.csv")
     for name, title in (("qE0_f", "force amplitude vs frequency (tau 0.62, a/dx 2)"),
                         ("tau_a_dx", "tau vs a/dx (qE0 5e-7 N, 50 Hz)")):
         plot_map([p for p in points if p.map == name], out / f"stability_{name}.png", title)
-    write_markdown(points, out / "stability.md", scale_name, wall)
+    write_markdown(points, out / "stability.md", scale_name, wall, dem_points)
     return points
 
 
@@ -395,7 +520,9 @@ def main(args: argparse.Namespace) -> int:
     points = run_study(out, args.scale, args.workers)
     dis = [p for p in points if p.disagreement]
     print(json.dumps({"points": len(points), "disagreements": len(dis),
-                      "outputs": [str(out / n) for n in ("stability.csv", "stability.md",
+                      "outputs": [str(out / n) for n in ("stability.csv", "stability_dem.csv",
+                                                         "stability_summary.json",
+                                                         "stability.md",
                                                          "stability_qE0_f.png",
                                                          "stability_tau_a_dx.png")]},
                      indent=2))
