@@ -58,6 +58,9 @@ from lbm.arguments import integer
 PARTS = ("lbm", "imb_map", "imb_force", "em", "dem", "output", "health")
 
 _WEIGHTING_NAMES = {"eps": "epsilon", "noble_torczynski": "noble_torczynski"}
+#: Particle count from which their insertion into LIGGGHTS shows a progress bar (2e4
+#: took about 3 s on the loaded 2-core machine).
+_BAR_PARTICLES = 20_000
 
 
 @dataclass(frozen=True)
@@ -281,8 +284,19 @@ class CoupledSimulation:
         """Insert the particles (ids 1..n in scene order) at once and set their initial
         velocities (:meth:`coupling.liggghts.Liggghts.add_spheres`)."""
         p = self.particles
-        ids = dem.add_spheres(p.positions_m, p.diameters_m, p.densities_kg_m3,
-                              periodic=periodic)
+        bar = None
+        if self.progress and p.n >= _BAR_PARTICLES:
+            from tqdm import tqdm
+
+            bar = tqdm(total=p.n, desc="inserting particles", unit="", dynamic_ncols=True,
+                       leave=False)
+        try:
+            ids = dem.add_spheres(p.positions_m, p.diameters_m, p.densities_kg_m3,
+                                  periodic=periodic,
+                                  progress=None if bar is None else bar.update)
+        finally:
+            if bar is not None:
+                bar.close()
         if dem.natoms != p.n or not np.array_equal(ids, np.arange(1, p.n + 1)):
             raise RuntimeError(f"LIGGGHTS holds {dem.natoms} atoms after inserting {p.n} "
                                f"(log: {dem.log_path})")

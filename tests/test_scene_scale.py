@@ -316,3 +316,45 @@ def test_packing_time_limit_grows_with_the_work(monkeypatch):
         pk.pack_fracture(g, 0.1, diameter_m=1e-4, seed=2)
     assert seen["timeout"] == 600.0 and seen["steps"] == scene_cost.PACKING_DEM_STEPS
     assert pk.PACKING_TIMEOUT_S_PER_PARTICLE_STEP * 1e6 * 12_000 == pytest.approx(1.2e5)
+
+
+def test_inserting_many_particles_shows_a_progress_bar(tmp_path, capfd):
+    scene = scene_from_dict(box_of_spheres(20_000))
+    with CoupledSimulation(scene, tmp_path, progress=True) as sim:
+        sim.build()
+        assert sim.dem.natoms == 20_000
+    assert "inserting particles" in capfd.readouterr().err
+
+
+def test_add_spheres_equals_one_sphere_at_a_time():
+    """The bulk insertion gives the spheres of add_sphere bit for bit (positions, radii,
+    masses), over more than one data file; a sphere outside the box is refused before
+    anything is sent."""
+    from coupling.liggghts import Liggghts
+    from coupling.liggghts import spheres as sp
+    from liggghts_inputs import deck_path
+
+    rng = np.random.default_rng(3)
+    n = sp.READ_DATA_CHUNK + 7
+    pos = rng.uniform(1e-3, 9e-3, (n, 3))
+    d = rng.uniform(1e-5, 1e-4, n)
+    rho = rng.uniform(1000.0, 3000.0, n)
+    got = {}
+    for how in ("bulk", "single"):
+        with Liggghts() as dem:
+            dem.file(deck_path("box.in"), {"box_size_m": 0.01})
+            if how == "bulk":
+                ids = dem.add_spheres(pos, d, rho)
+                np.testing.assert_array_equal(ids, np.arange(1, n + 1))
+            else:
+                for k in range(0, n, 997):  # every 997th: one at a time is O(N^2)
+                    dem.add_sphere(*pos[k], d[k], rho[k])
+            got[how] = (dem.positions_by_id(), dem.radius_by_id(), dem.rmass_by_id())
+    picked = np.arange(0, n, 997)
+    for bulk, single in zip(got["bulk"], got["single"], strict=True):
+        np.testing.assert_array_equal(bulk[picked], single)
+    with Liggghts() as dem:
+        dem.file(deck_path("box.in"), {"box_size_m": 0.01})
+        with pytest.raises(ValueError, match="1 spheres not inside the box"):
+            dem.add_spheres([[5e-3, 5e-3, 9.99e-3]], [1e-4], [2650.0])
+        assert dem.natoms == 0

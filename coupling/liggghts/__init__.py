@@ -3,7 +3,9 @@
 :class:`Liggghts` (:mod:`coupling.liggghts.engine`) is the engine: decks, commands,
 particles, external forces, runs and wall forces.  :mod:`coupling.liggghts.library` is its
 ``ctypes`` binding and per-atom array views, the only module of the project that imports
-:mod:`ctypes`.  The facts they are built on (measured with Debian's LIGGGHTS 3.8.0):
+:mod:`ctypes`; :mod:`coupling.liggghts.spheres` checks many spheres and writes the data
+files that insert them at once.  The facts they are built on (measured with Debian's
+LIGGGHTS 3.8.0):
 
 * ``libliggghts.so.3`` exports only the old LAMMPS C API (``lammps_open_no_mpi``,
   ``lammps_command``, ``lammps_file``, ``lammps_extract_*``, ``lammps_free``, ...).

@@ -19,6 +19,7 @@ import numpy as np
 
 from coupling.deck_check import VariableValue, format_variables
 from coupling.liggghts.library import AtomArrays, Handle, Library
+from coupling.liggghts.spheres import READ_DATA_CHUNK, check_spheres, data_text
 from lbm.arguments import choice, integer, real, vector3
 
 #: Fix ID of ``couple/lb/onetoone`` in the bundled decks.
@@ -39,11 +40,6 @@ _MAX_RUN = 2**31 - 1
 #: Keep a usable ave/time period p < gcd(t0, n) while a chunk needs at most this many
 #: readouts (re-creating the fix costs one setup, ~0.6 ms).
 _MAX_SUBCHUNKS = 8
-#: Spheres per ``read_data ... add`` of :meth:`Liggghts.add_spheres`.  Each call walks
-#: every atom once, and inside one call LIGGGHTS re-initialises the per-atom fix values
-#: of all the file's atoms read so far after each block of 1024 lines (O(k^2 / 1024) for
-#: k atoms): 1e5 spheres took 13 s in one file, 4.9 s in files of 1e4, 4.7 s of 3000.
-_READ_DATA_CHUNK = 10_000
 #: Characters allowed in a file path sent to LIGGGHTS unquoted.
 _PATH_RE = re.compile(r"^[A-Za-z0-9_./+-]+$")
 
@@ -391,75 +387,50 @@ class Liggghts:
 
     def add_spheres(self, positions_m: np.ndarray, diameters_m: np.ndarray,
                     densities_kg_m3: np.ndarray, *,
-                    periodic: Sequence[bool] = (False, False, False)) -> np.ndarray:
-        """Insert many spheres at rest (atom type 1) in one ``read_data ... add`` and
-        return their atom ids, in input order.
-
-        One data file instead of :meth:`add_sphere` per sphere: the same positions,
-        radii and masses bit for bit (``radius = d/2``, ``rmass = 4/3 pi r^3 rho`` in both),
-        in O(N) rather than the O(N^2) of a command pair per sphere, whose every
-        ``create_atoms``/``set atom`` walks all atoms.
+                    periodic: Sequence[bool] = (False, False, False),
+                    progress: Callable[[int], object] | None = None) -> np.ndarray:
+        """Insert many spheres at rest (atom type 1) and return their atom ids, in order:
+        one ``read_data ... add`` per :data:`~coupling.liggghts.spheres.READ_DATA_CHUNK`,
+        the same spheres as :meth:`add_sphere` gives, in O(N) (see
+        :mod:`coupling.liggghts.spheres`).
 
         Parameters
         ----------
-        positions_m : centres [m], shape (n, 3); on a ``periodic`` axis in
-            ``[lo, hi)`` of the box, on the others the whole sphere inside the box.
+        positions_m : centres [m], shape (n, 3); on a ``periodic`` axis in ``[lo, hi)`` of
+            the box, on the others the whole sphere inside the box.
         diameters_m, densities_kg_m3 : shape (n,), each > 0.
         periodic : whether the box is periodic in x, y, z (as the deck made it).
+        progress : called with the number of spheres inserted after each file, e.g. a
+            progress bar's ``update``.
 
         Raises
         ------
-        TypeError, ValueError
-            Before anything is sent to LIGGGHTS.
+        ValueError
+            Before anything is sent to LIGGGHTS (:func:`~coupling.liggghts.spheres.check_spheres`).
         """
-        pos = np.asarray(positions_m, dtype=float)
-        d = np.asarray(diameters_m, dtype=float)
-        rho = np.asarray(densities_kg_m3, dtype=float)
-        if pos.ndim != 2 or pos.shape[1] != 3 or d.shape != (len(pos),) or rho.shape != d.shape:
-            raise ValueError(f"positions_m must have shape (n, 3) and diameters_m, "
-                             f"densities_kg_m3 shape (n,), got {pos.shape}, {d.shape}, "
-                             f"{rho.shape}")
-        if not (np.isfinite(pos).all() and np.isfinite(d).all() and np.isfinite(rho).all()
-                and (d > 0).all() and (rho > 0).all()):
-            raise ValueError("positions_m, diameters_m and densities_kg_m3 must be finite, "
-                             "with diameters and densities > 0")
-        box = self.box
-        per = np.asarray([bool(x) for x in periodic])
-        r = 0.5 * d[:, None]
-        inside = np.where(per, (pos >= box[:, 0]) & (pos < box[:, 1]),
-                          (pos - r >= box[:, 0]) & (pos + r <= box[:, 1]))
-        bad = np.flatnonzero(~inside.all(axis=1))
-        if bad.size:
-            k = int(bad[0])
-            raise ValueError(f"{bad.size} spheres not inside the box {box.tolist()} m "
-                             f"(periodic {per.tolist()}), the first at {pos[k].tolist()} m "
-                             f"with diameter {d[k]} m")
-        n = len(pos)
-        if n == 0:
-            return np.zeros(0, dtype=np.int64)
+        pos, d, rho = check_spheres(self.box, positions_m, diameters_m, densities_kg_m3,
+                                    periodic)
         before = self.natoms
         first = int(self.sorted_ids[-1]) + 1 if before else 1
-        ids = np.arange(first, first + n, dtype=np.int64)
-        values = np.column_stack([d, rho, pos]).tolist()
         folder = Path(tempfile.mkdtemp(prefix="emlbdem-spheres-"))
         data = folder / "spheres.data"
-        if not _PATH_RE.match(str(data)):
-            raise ValueError(f"temporary data file path {str(data)!r} has characters "
-                             "LIGGGHTS cannot read unquoted")
-        line = "%d 1 %.17g %.17g %.17g %.17g %.17g\n"  # id type diameter density x y z
         try:
-            for start in range(0, n, _READ_DATA_CHUNK):
-                rows = range(start, min(n, start + _READ_DATA_CHUNK))
-                data.write_text(f"emlbdem spheres\n\n{len(rows)} atoms\n\nAtoms\n\n"
-                                + "".join([line % (first + k, *values[k]) for k in rows]))
+            if not _PATH_RE.match(str(data)):
+                raise ValueError(f"temporary data file path {str(data)!r} has characters "
+                                 "LIGGGHTS cannot read unquoted")
+            for k in range(0, len(pos), READ_DATA_CHUNK):
+                part = slice(k, k + READ_DATA_CHUNK)
+                data.write_text(data_text(first + k, pos[part], d[part], rho[part]))
                 self._send(f"read_data {data} add")
+                if progress is not None:
+                    progress(len(pos[part]))
         finally:
             data.unlink(missing_ok=True)
             folder.rmdir()
-        if self.natoms != before + n:
-            raise RuntimeError(f"read_data inserted {self.natoms - before} of {n} spheres "
-                               f"(log: {self.log_path})")
-        return ids
+        if self.natoms != before + len(pos):
+            raise RuntimeError(f"read_data inserted {self.natoms - before} of {len(pos)} "
+                               f"spheres (log: {self.log_path})")
+        return np.arange(first, first + len(pos), dtype=np.int64)
 
     def set_gravity(self, acceleration_m_s2: Sequence[float] | None) -> None:
         """Switch the wrapper's gravity on (a vector, m/s^2) or off (``None`` or zero).

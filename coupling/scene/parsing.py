@@ -15,7 +15,7 @@ import difflib
 import functools
 import gc
 import tomllib
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -232,8 +232,15 @@ def _build_particles(raw: Sequence[Any], p: _Problems) -> list[Any]:
     keeps a scene of 1e5 particles within seconds."""
     allowed, required = (frozenset(keys) for keys in _keys(sections.Particle))
     out: list[Any] = []
+    items: Iterable[Any] = raw
+    if len(raw) >= _BAR_PARTICLES:
+        from tqdm import tqdm
+
+        # on a terminal only (disable=None): 1e6 tables take about half a minute
+        items = tqdm(raw, desc="checking particles", unit="", disable=None, leave=False,
+                     dynamic_ncols=True)
     with _no_gc():
-        for i, item in enumerate(raw):
+        for i, item in enumerate(items):
             obj = None
             if type(item) is dict and item.keys() <= allowed and required <= item.keys():
                 try:
@@ -245,6 +252,10 @@ def _build_particles(raw: Sequence[Any], p: _Problems) -> list[Any]:
                 obj = _build(sections.Particle, item, f"particles[{i}]", p)
             out.append(BROKEN if obj is None else obj)
     return out
+
+
+#: Particle tables from which their checks show a progress bar on a terminal.
+_BAR_PARTICLES = 50_000
 
 
 @contextlib.contextmanager
