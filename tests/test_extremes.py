@@ -197,8 +197,8 @@ def test_huge_qe0_with_fluid_refused_by_preflight():
 
 def test_transient_overshoot_refused_by_preflight():
     """q E0 = 1e-6 N: steady Mach 0.077 under the limit, but its start-up transient
-    overshoots it (the guard stopped such a run within 20 steps); the pre-flight holds
-    the start-up estimate to the limit and refuses it."""
+    overshoots it within 20 steps; the pre-flight holds the start-up estimate to the limit
+    and refuses it."""
     d = scene_dict(run={"seconds": 20 * DT_LBM_S})
     d["particles"][0]["charge_c"] = 1e-15
     with pytest.raises(SceneError) as err:

@@ -3,8 +3,8 @@
 * Mach: the pre-flight holds the start-up peak estimate (steady amplitude plus the
   transient of a start from rest, ``coupling.scene.startup_speed_estimate``) times the
   measured factor ``MACH_STARTUP_FACTOR`` to ``lattice.mach_limit``.  A scene it accepts
-  finishes at its defaults; the steady estimate alone accepted scenes the run-time guard
-  then stopped (estimate 0.099, fluid Mach 0.131 at step 100).
+  finishes at its defaults; a scene held to the steady estimate alone (0.099) reaches
+  fluid Mach 0.131 at step 100, where the run-time guard stops it.
 * DEM step: ``dem.rayleigh_fraction_limit`` defaults to ``RAYLEIGH_FRACTION_LIMIT``, the
   measured limit of accurate contacts with a margin (coupling/scene/sections.py).
 """
@@ -40,16 +40,24 @@ def default_with_charge(scale: float) -> dict:
     return d
 
 
-def test_report_scene_at_steady_estimate_0099_is_refused():
-    """The default scene with the charge raised until the steady Mach estimate is 0.099
-    (the guard stopped it at step 100 at fluid Mach 0.131): its start-up peak estimate is
-    ~0.195, refused with the numbers."""
+def test_report_scene_at_steady_estimate_0099_is_refused(tmp_path):
+    """The default scene with the charge raised until the steady Mach estimate is 0.099:
+    run past the pre-flight (mach_limit 1.0) it goes above Mach 0.1 within its first 120
+    steps (the start-up peak, ~0.13); its start-up estimate is ~0.2, refused with the
+    numbers."""
     steady = bundled_scene().derived.mach_estimate
     d = default_with_charge(0.099 / steady)
     d["lattice"]["mach_limit"] = 1.0
+    d["run"] = {"seconds": 120 * 1e-4}
     s = scene_from_dict(d)
     assert s.derived.mach_estimate == pytest.approx(0.099, rel=1e-9)
     assert s.derived.startup_mach_estimate > 0.1
+    with CoupledSimulation(s, tmp_path, progress=False) as sim:
+        assert sim.run().status == "completed"
+    with open_results(tmp_path / "results.h5") as h5:
+        vel = h5["particles/velocity_m_s"][...]
+    peak = lattice_mach(float(np.sqrt((vel ** 2).sum(axis=-1)).max()), 1e-4, 5e-5)
+    assert 0.1 < peak < s.derived.startup_mach_estimate
     d["lattice"]["mach_limit"] = 0.1
     with pytest.raises(SceneError) as err:
         scene_from_dict(d)
@@ -100,7 +108,7 @@ def dem_only_bounce(fraction: float) -> dict:
 
 
 def test_dem_preflight_is_set_at_the_measured_limit_with_its_margin(tmp_path):
-    """DEM steps of 0.3 Rayleigh times (refused by the former 0.2 limit) are accepted,
+    """DEM steps of 0.3 Rayleigh times are accepted,
     and the 1 m/s wall bounce keeps its restitution within 1 % (it is 1.8 % off at 0.5,
     6 % at 1.0: coupling/studies/dem_step.py); just above the limit is refused with the
     numbers."""
@@ -130,7 +138,7 @@ def test_mach_factors_cover_the_measured_start_up_peaks_with_their_margins():
                           (MACH_STARTUP_FACTOR_COARSE, "coarse")):
         measured = peaks[group]["over_startup"]["max"]
         assert 1.05 * measured <= factor <= 1.15 * measured, (group, factor, measured)
-    # the steady amplitude alone was 1.3-2.8 times below the peaks
+    # the steady amplitude alone is 1.3-2.8 times below the peaks
     assert peaks["over_steady"]["min"] > 1.3
 
 

@@ -61,9 +61,9 @@ TEN_FAULTS = {
 
 
 def test_ten_fault_scene_lists_all_ten_in_one_error():
-    """Before, the faults found only by cross-section checks (a particle outside the box,
-    one in a wall, cycles of a static field, the unknown wall material) appeared only once
-    the section faults were fixed: 5 of these 10 were listed."""
+    """The faults only the cross-section checks find (a particle outside the box, one in a
+    wall, cycles of a static field, the unknown wall material) are listed with the faults
+    of the sections, not hidden behind them (5 of the 10 without check_partial)."""
     with pytest.raises(SceneError) as info:
         load_scene(HERE / "scenes" / "ten_faults.toml")
     problems = dict(info.value.problems)

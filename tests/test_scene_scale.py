@@ -2,9 +2,9 @@
 before it runs (``emlbdem run --dry-run``) and the refusal of one that does not fit.
 
 Timings are held to bounds several times the measured times on the loaded 2-core machine
-(each test says what it measured); the code these replaced took 20 s to validate and 15 s
-to build 1e4 particles (O(N^2) overlap checks and a LIGGGHTS command pair per sphere), and
-its packing of ~1e6 spheres ran for hours in an O(N^2) insertion without a word.
+(each test says what it measured).  O(N^2) code fails them: a pairwise overlap check takes
+20 s to validate 1e4 particles, a LIGGGHTS command pair per sphere 15 s to build them, and
+an insertion compared with every accepted sphere hours for ~1e6.
 """
 
 from __future__ import annotations
@@ -66,7 +66,8 @@ def to_toml(d: dict) -> str:
 
 def test_1e4_particle_scene_validates_and_builds_in_seconds(tmp_path):
     """1e4 spheres from TOML: validated in 2.6 s (2.3 s of it tomllib) and the DEM built
-    in 1.5 s on the loaded machine (before: 20 s and 15 s)."""
+    in 1.5 s on the loaded machine (a pairwise overlap check takes 20 s, a command pair per
+    sphere 15 s)."""
     text = to_toml(box_of_spheres(10_000))
     t0 = time.perf_counter()
     scene = scene_from_toml(text)
@@ -151,7 +152,7 @@ def test_1e5_packing_scene_validates_and_dry_run_prints_its_cost(tmp_path, capsy
 def test_1e6_packing_is_costed_and_refused_for_memory_up_front(tmp_path, capsys):
     """~1e6 spheres in a slot on a 12.5 um lattice (1.4e9 nodes, ~700 GB): the dry run
     prints the cost and the refusal, exit 2, and the driver refuses it before packing
-    (before: accepted, then hours in an O(N^2) insertion without a word)."""
+    (an O(N^2) insertion would run for hours without a word)."""
     d = fracture_packing_scene(1e6, fluid=True)
     path = write_scene(d, tmp_path / "big.toml")
     t0 = time.perf_counter()

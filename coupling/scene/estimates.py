@@ -44,8 +44,8 @@ _CS = 1.0 / math.sqrt(3.0)
 #: period and :data:`RESOLVED_A_DX` lattice spacings per particle radius), from
 #: ``emlbdem study stability --scale ci`` (2026-12-20): over the 23 completed resolved
 #: runs of at least 0.6 field cycles, the largest particle or fluid lattice Mach number
-#: of a run was 0.69-1.004 times the start-up estimate's (median 0.88; 1.31-1.99 times
-#: the steady amplitude's, which the pre-flight used to compare); the fluid never went
+#: of a run was 0.69-1.004 times the start-up estimate's (median 0.88) and 1.31-1.99
+#: times the steady amplitude's, which is therefore no bound; the fluid never went
 #: faster than the particle.  1.1 is the measured 1.004 with a 10 % margin.
 MACH_STARTUP_FACTOR = 1.1
 #: The same factor for a scene below that resolution: the 15 such runs peaked at
