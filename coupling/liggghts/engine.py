@@ -18,8 +18,8 @@ from typing import Literal, Self
 import numpy as np
 
 from coupling.deck_check import VariableValue, format_variables
+from coupling.liggghts import spheres
 from coupling.liggghts.library import AtomArrays, Handle, Library
-from coupling.liggghts.spheres import READ_DATA_CHUNK, check_spheres, data_text
 from lbm.arguments import choice, integer, real, vector3
 
 #: Fix ID of ``couple/lb/onetoone`` in the bundled decks.
@@ -389,48 +389,11 @@ class Liggghts:
                     densities_kg_m3: np.ndarray, *,
                     periodic: Sequence[bool] = (False, False, False),
                     progress: Callable[[int], object] | None = None) -> np.ndarray:
-        """Insert many spheres at rest (atom type 1) and return their atom ids, in order:
-        one ``read_data ... add`` per :data:`~coupling.liggghts.spheres.READ_DATA_CHUNK`,
-        the same spheres as :meth:`add_sphere` gives, in O(N) (see
-        :mod:`coupling.liggghts.spheres`).
-
-        Parameters
-        ----------
-        positions_m : centres [m], shape (n, 3); on a ``periodic`` axis in ``[lo, hi)`` of
-            the box, on the others the whole sphere inside the box.
-        diameters_m, densities_kg_m3 : shape (n,), each > 0.
-        periodic : whether the box is periodic in x, y, z (as the deck made it).
-        progress : called with the number of spheres inserted after each file, e.g. a
-            progress bar's ``update``.
-
-        Raises
-        ------
-        ValueError
-            Before anything is sent to LIGGGHTS (:func:`~coupling.liggghts.spheres.check_spheres`).
-        """
-        pos, d, rho = check_spheres(self.box, positions_m, diameters_m, densities_kg_m3,
-                                    periodic)
-        before = self.natoms
-        first = int(self.sorted_ids[-1]) + 1 if before else 1
-        folder = Path(tempfile.mkdtemp(prefix="emlbdem-spheres-"))
-        data = folder / "spheres.data"
-        try:
-            if not _PATH_RE.match(str(data)):
-                raise ValueError(f"temporary data file path {str(data)!r} has characters "
-                                 "LIGGGHTS cannot read unquoted")
-            for k in range(0, len(pos), READ_DATA_CHUNK):
-                part = slice(k, k + READ_DATA_CHUNK)
-                data.write_text(data_text(first + k, pos[part], d[part], rho[part]))
-                self._send(f"read_data {data} add")
-                if progress is not None:
-                    progress(len(pos[part]))
-        finally:
-            data.unlink(missing_ok=True)
-            folder.rmdir()
-        if self.natoms != before + len(pos):
-            raise RuntimeError(f"read_data inserted {self.natoms - before} of {len(pos)} "
-                               f"spheres (log: {self.log_path})")
-        return np.arange(first, first + len(pos), dtype=np.int64)
+        """Insert many spheres at rest (atom type 1), the same as :meth:`add_sphere` gives,
+        in O(N); return their atom ids in order (:func:`coupling.liggghts.spheres.insert`
+        gives the parameters and errors)."""
+        return spheres.insert(self, positions_m, diameters_m, densities_kg_m3, periodic,
+                              progress, _PATH_RE)
 
     def set_gravity(self, acceleration_m_s2: Sequence[float] | None) -> None:
         """Switch the wrapper's gravity on (a vector, m/s^2) or off (``None`` or zero).

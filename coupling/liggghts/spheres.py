@@ -9,11 +9,18 @@ bit (``radius = d/2``, ``rmass = 4/3 pi r^3 rho`` in both, ``src/atom_vec_sphere
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import re
+import tempfile
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-__all__ = ["READ_DATA_CHUNK", "check_spheres", "data_text"]
+if TYPE_CHECKING:
+    from coupling.liggghts.engine import Liggghts
+
+__all__ = ["READ_DATA_CHUNK", "check_spheres", "data_text", "insert"]
 
 #: Spheres per ``read_data ... add`` file.  Each call walks every atom once, and inside
 #: one call LIGGGHTS re-initialises the per-atom fix values of all the file's atoms read
@@ -66,3 +73,55 @@ def data_text(first_id: int, positions_m: np.ndarray, diameters_m: np.ndarray,
     line = "%d 1 %.17g %.17g %.17g %.17g %.17g\n"  # id type diameter density x y z
     return (f"emlbdem spheres\n\n{len(values)} atoms\n\nAtoms\n\n"
             + "".join([line % (first_id + k, *v) for k, v in enumerate(values)]))
+
+
+def insert(dem: Liggghts, positions_m: object, diameters_m: object,
+           densities_kg_m3: object, periodic: Sequence[bool],
+           progress: Callable[[int], object] | None, path_re: re.Pattern[str]
+           ) -> np.ndarray:
+    """Insert spheres at rest (atom type 1) into ``dem`` and return their atom ids, in
+    order: one ``read_data ... add`` per :data:`READ_DATA_CHUNK` spheres
+    (:meth:`coupling.liggghts.Liggghts.add_spheres`).
+
+    Parameters
+    ----------
+    dem : the engine, its deck read.
+    positions_m : centres [m], shape (n, 3); on a ``periodic`` axis in ``[lo, hi)`` of
+        the box, on the others the whole sphere inside the box.
+    diameters_m, densities_kg_m3 : shape (n,), each > 0.
+    periodic : whether the box is periodic in x, y, z (as the deck made it).
+    progress : called with the number of spheres inserted after each file, e.g. a
+        progress bar's ``update``; or None.
+    path_re : the file paths LIGGGHTS reads unquoted.
+
+    Raises
+    ------
+    ValueError
+        Before anything is sent to LIGGGHTS (:func:`check_spheres`, or a temporary folder
+        whose path ``path_re`` does not match).
+    RuntimeError
+        LIGGGHTS inserted another number of spheres.
+    """
+    pos, d, rho = check_spheres(dem.box, positions_m, diameters_m, densities_kg_m3,
+                                periodic)
+    before = dem.natoms
+    first = int(dem.sorted_ids[-1]) + 1 if before else 1
+    folder = Path(tempfile.mkdtemp(prefix="emlbdem-spheres-"))
+    data = folder / "spheres.data"
+    try:
+        if not path_re.match(str(data)):
+            raise ValueError(f"temporary data file path {str(data)!r} has characters "
+                             "LIGGGHTS cannot read unquoted")
+        for k in range(0, len(pos), READ_DATA_CHUNK):
+            part = slice(k, k + READ_DATA_CHUNK)
+            data.write_text(data_text(first + k, pos[part], d[part], rho[part]))
+            dem.command(f"read_data {data} add")
+            if progress is not None:
+                progress(len(pos[part]))
+    finally:
+        data.unlink(missing_ok=True)
+        folder.rmdir()
+    if dem.natoms != before + len(pos):
+        raise RuntimeError(f"read_data inserted {dem.natoms - before} of {len(pos)} "
+                           f"spheres (log: {dem.log_path})")
+    return np.arange(first, first + len(pos), dtype=np.int64)
