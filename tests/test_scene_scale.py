@@ -359,3 +359,55 @@ def test_add_spheres_equals_one_sphere_at_a_time():
         with pytest.raises(ValueError, match="1 spheres not inside the box"):
             dem.add_spheres([[5e-3, 5e-3, 9.99e-3]], [1e-4], [2650.0])
         assert dem.natoms == 0
+
+
+def _cell_list_evaluations(pos: np.ndarray, cutoff: float) -> int:
+    """Pair evaluations of one cell-list sum as coupling.em bins a non-periodic box: cells
+    of at least the cutoff over the particles' spread, each particle against the particles
+    of the (up to) 27 cells around its own."""
+    lo = pos.min(axis=0)
+    length = pos.max(axis=0) - lo
+    ncell = np.maximum(1, (length / cutoff).astype(int))
+    idx = np.minimum((pos - lo) / (length / ncell), ncell - 1).astype(int)
+    counts = np.zeros(ncell)
+    np.add.at(counts, tuple(idx.T), 1)
+    padded = np.pad(counts, 1)
+    around = sum(padded[1 + a:1 + a + ncell[0], 1 + b:1 + b + ncell[1], 1 + c:1 + c + ncell[2]]
+                 for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1))
+    return int((counts * around).sum())
+
+
+def test_em_pair_count_follows_the_kernel_that_runs():
+    """Coulomb pairs: every particle's row over all particles on the direct kernel (its
+    rate was measured per row entry, 301^2 in 0.20-0.28 ms), and the 27 cells around each
+    particle on the cell list from coupling.em.CELL_LIST_THRESHOLD particles with a cutoff,
+    at EM_CELL_PAIR_COST times the rate."""
+    from coupling.em import CELL_LIST_THRESHOLD
+
+    small = box_of_spheres(216)
+    for pt in small["particles"]:
+        pt["charge_c"] = 1e-15
+    cost = estimate_cost(scene_from_dict(small))
+    evaluations = cost.dem_steps // scene_from_dict(small).derived.em_interval
+    assert cost.em_pair_evaluations == evaluations * 216 ** 2
+
+    d = 1e-4
+    big = box_of_spheres(27_000, d=d)
+    assert 27_000 >= CELL_LIST_THRESHOLD
+    for pt in big["particles"]:
+        pt["charge_c"] = 1e-15
+    big["coulomb"] = {"cutoff_m": 4.5 * d}
+    scene = scene_from_dict(big)
+    cost = estimate_cost(scene)
+    evaluations = cost.dem_steps // scene.derived.em_interval
+    pos = np.array([pt["position_m"] for pt in big["particles"]])
+    want = _cell_list_evaluations(pos, 4.5 * d)
+    # the estimate spreads the spheres evenly over the whole box; the grid's spread is one
+    # pitch shorter (9 cells, not 10) and its face cells have fewer neighbours: 4 % here
+    assert cost.em_pair_evaluations / evaluations == pytest.approx(want, rel=0.1)
+    dem = cost.dem_steps * (scene_cost.DEM_S_PER_STEP[0]
+                            + 27_000 * scene_cost.DEM_S_PER_PARTICLE_STEP[0])
+    em = cost.em_pair_evaluations * scene_cost.EM_CELL_PAIR_COST * scene_cost.EM_S_PER_PAIR[0]
+    assert cost.wall_s[0] == pytest.approx(dem + em, rel=1e-12)
+    # 3.1 times faster than the direct sum (measured 2.3 at 16000 spheres: coupling.em)
+    assert 2.0 < evaluations * 27_000 ** 2 * scene_cost.EM_S_PER_PAIR[0] / em < 4.0

@@ -25,6 +25,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from coupling.em import CELL_LIST_THRESHOLD
 from coupling.fracture import PACK_GROW_STEPS, PACK_RELAX_STEPS, PACK_STAGES, packing_count
 from coupling.scene.liggghts_limits import dem_box_m, neighbour_bins, skin_bounds_m
 
@@ -61,6 +62,12 @@ DEM_S_PER_STEP = (2.0e-6, 8.3e-6)
 #: Wall time of one Coulomb / Biot-Savart pair evaluation [s]: 301^2 pairs in 0.20-0.28 ms
 #: (``fracture_35``, direct sum, docs/performance.md).
 EM_S_PER_PAIR = (2.2e-9, 3.1e-9)
+#: A pair evaluation of the cell-list kernel (:func:`coupling.em.pair_fields_cells`, used
+#: from :data:`coupling.em.CELL_LIST_THRESHOLD` particles with a finite cutoff) costs about
+#: 12 of the direct kernel's: at that threshold (8000 particles, solid fraction 0.1,
+#: cutoff 10 radii) both took the same time, 8000^2 direct evaluations against 8000 x 644
+#: (the spheres in the 27 cells of cutoff width around each).
+EM_CELL_PAIR_COST = 12.0
 
 #: Bytes per lattice node of the dense IMB arrays (cov_index int32, node_b, node_us
 #: float64 x 4, node_owner int32), and per footprint entry of its tables (entry, covered
@@ -210,6 +217,17 @@ def _charged(scene: Scene, count: int) -> int:
     return count if scene.packing is not None and scene.packing.charge_c != 0.0 else 0
 
 
+def _cell_list_pairs(scene: Scene, count: int, cutoff_m: float) -> int:
+    """Pair evaluations of one cell-list sum (:meth:`coupling.em.ElectromagneticForces`):
+    each of ``count`` particles, spread evenly over the domain, against those of the up to
+    3 cells along each axis around its own, ``max(1, floor(L / cutoff))`` cells per axis."""
+    share = 1.0
+    for length in scene.domain.extent_m:
+        cells = max(1, int(float(length) / cutoff_m))
+        share *= min(cells, 3) / cells
+    return int(count * math.ceil(count * share))
+
+
 def estimate_cost(scene: Scene, n_particles: int | None = None, *,
                   base_dir: str | os.PathLike[str] | None = None) -> SceneCost:
     """The estimated cost of a run of ``scene`` (from step 0).
@@ -254,11 +272,14 @@ def estimate_cost(scene: Scene, n_particles: int | None = None, *,
         memory["dem"] = DEM_BYTES_PER_ATOM * count + DEM_BYTES_PER_BIN * bins
 
     # the applied fields' force is per particle (in the DEM rate); pairs are the cost
-    charged = _charged(scene, count)
-    em_pairs = 0
-    if charged >= 2 and (scene.coulomb.enabled or scene.biot_savart.enabled):
+    em_pairs = cell_pairs = 0
+    if _charged(scene, count) >= 2 and (scene.coulomb.enabled or scene.biot_savart.enabled):
         evaluations = max(1, dem_steps // max(1, d.em_interval))
-        em_pairs = evaluations * (charged * (charged - 1) // 2)
+        cutoff = scene.coulomb.cutoff_m
+        if cutoff is not None and count >= CELL_LIST_THRESHOLD:
+            cell_pairs = evaluations * _cell_list_pairs(scene, count, cutoff)
+        else:
+            em_pairs = evaluations * count * count  # every particle's row over all
     packing_steps = (PACKING_DEM_STEPS if scene.packing is not None
                      and scene.packing.state_path is None else 0)
 
@@ -272,12 +293,12 @@ def estimate_cost(scene: Scene, n_particles: int | None = None, *,
     def wall(k: int) -> float:
         t = nodes * steps * LBM_S_PER_NODE_UPDATE[k]
         t += dem_steps * (DEM_S_PER_STEP[k] + count * DEM_S_PER_PARTICLE_STEP[k])
-        t += em_pairs * EM_S_PER_PAIR[k]
+        t += (em_pairs + EM_CELL_PAIR_COST * cell_pairs) * EM_S_PER_PAIR[k]
         t += packing_steps * count * DEM_S_PER_PARTICLE_STEP[k]
         return t
 
     return SceneCost(nodes=nodes, steps=steps, particles=n, dem_steps=dem_steps,
-                     em_pair_evaluations=em_pairs, packing_dem_steps=packing_steps,
+                     em_pair_evaluations=em_pairs + cell_pairs, packing_dem_steps=packing_steps,
                      memory_bytes=memory, disk_bytes=disk, wall_s=(wall(0), wall(1)))
 
 
