@@ -344,46 +344,9 @@ class Liggghts:
     # ------------------------------------------------------------------ particles
     def add_sphere(self, x: float, y: float, z: float, diameter_m: float,
                    density_kg_m3: float, type: int = 1) -> int:
-        """Insert one sphere at rest and return its atom id.
-
-        Parameters
-        ----------
-        x, y, z : float
-            Centre, m; the whole sphere must lie inside the simulation box.
-        diameter_m : float
-            Diameter, m (> 0).
-        density_kg_m3 : float
-            Density, kg/m^3 (> 0); the mass is (pi/6) d^3 rho.
-        type : int
-            Atom (material) type, 1..ntypes.
-
-        Raises
-        ------
-        TypeError, ValueError
-            Before anything is sent to LIGGGHTS.
-        """
-        c = np.array([real(n, v) for n, v in (("x", x), ("y", y), ("z", z))])
-        d = real("diameter_m", diameter_m, gt=0)
-        rho = real("density_kg_m3", density_kg_m3, gt=0)
-        has_ntypes = self._lib.has_global(self._handle(), "ntypes")
-        ntypes = int(self._global("ntypes")) if has_ntypes else 1
-        atom_type = integer("type", type)
-        if not 1 <= atom_type <= ntypes:
-            raise ValueError(f"type must be an int in 1..{ntypes}, got {type!r}")
-        box = self.box
-        r = 0.5 * d
-        if np.any(c - r < box[:, 0]) or np.any(c + r > box[:, 1]):
-            raise ValueError(f"sphere at {c.tolist()} m with diameter {d} m is not inside "
-                             f"the box {box.tolist()} m")
-        before = self.natoms
-        self._send(f"create_atoms {atom_type} single {_num(c[0])} {_num(c[1])} {_num(c[2])} "
-                   f"units box")
-        if self.natoms != before + 1:
-            raise RuntimeError(f"create_atoms did not insert the sphere at {c.tolist()} "
-                               f"(log: {self.log_path})")
-        new_id = int(self.sorted_ids[-1])
-        self._send(f"set atom {new_id} diameter {_num(d)} density {_num(rho)}")
-        return new_id
+        """Insert one sphere at rest and return its atom id
+        (:func:`coupling.liggghts.spheres.insert_one` gives the parameters and errors)."""
+        return spheres.insert_one(self, (x, y, z), diameter_m, density_kg_m3, type)
 
     def add_spheres(self, positions_m: np.ndarray, diameters_m: np.ndarray,
                     densities_kg_m3: np.ndarray, *,

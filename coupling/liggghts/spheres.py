@@ -1,5 +1,7 @@
-"""Many spheres at once for :meth:`coupling.liggghts.Liggghts.add_spheres`: their checks
-and the LIGGGHTS data files (``read_data ... add``) that insert them.
+"""Spheres into LIGGGHTS: one (:meth:`coupling.liggghts.Liggghts.add_sphere`, a
+``create_atoms``/``set atom`` pair), and many at once
+(:meth:`~coupling.liggghts.Liggghts.add_spheres`): their checks and the LIGGGHTS data
+files (``read_data ... add``) that insert them.
 
 A ``create_atoms``/``set atom`` pair per sphere walks every atom each time (O(N^2): 1e4
 spheres took 15 s); a data file inserts them in O(N) with the same radii and masses bit for
@@ -17,10 +19,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from lbm.arguments import integer, real
+
 if TYPE_CHECKING:
     from coupling.liggghts.engine import Liggghts
 
-__all__ = ["READ_DATA_CHUNK", "check_spheres", "data_text", "insert"]
+__all__ = ["READ_DATA_CHUNK", "check_spheres", "data_text", "insert", "insert_one"]
 
 #: Spheres per ``read_data ... add`` file.  Each call walks every atom once, and inside
 #: one call LIGGGHTS re-initialises the per-atom fix values of all the file's atoms read
@@ -125,3 +129,53 @@ def insert(dem: Liggghts, positions_m: object, diameters_m: object,
         raise RuntimeError(f"read_data inserted {dem.natoms - before} of {len(pos)} "
                            f"spheres (log: {dem.log_path})")
     return np.arange(first, first + len(pos), dtype=np.int64)
+
+
+def insert_one(dem: Liggghts, centre_m: Sequence[float], diameter_m: float,
+               density_kg_m3: float, type: int = 1) -> int:
+    """Insert one sphere at rest into ``dem`` and return its atom id
+    (:meth:`coupling.liggghts.Liggghts.add_sphere`).
+
+    Parameters
+    ----------
+    dem : the engine, its deck read.
+    centre_m : (x, y, z), m; the whole sphere must lie inside the simulation box.
+    diameter_m : float
+        Diameter, m (> 0).
+    density_kg_m3 : float
+        Density, kg/m^3 (> 0); the mass is (pi/6) d^3 rho.
+    type : int
+        Atom (material) type, 1..ntypes.
+
+    Raises
+    ------
+    TypeError, ValueError
+        Before anything is sent to LIGGGHTS.
+    """
+    c = np.array([real(n, v) for n, v in zip(("x", "y", "z"), centre_m, strict=True)])
+    d = real("diameter_m", diameter_m, gt=0)
+    rho = real("density_kg_m3", density_kg_m3, gt=0)
+    has_ntypes = dem._lib.has_global(dem._handle(), "ntypes")
+    ntypes = int(dem._global("ntypes")) if has_ntypes else 1
+    atom_type = integer("type", type)
+    if not 1 <= atom_type <= ntypes:
+        raise ValueError(f"type must be an int in 1..{ntypes}, got {type!r}")
+    box = dem.box
+    r = 0.5 * d
+    if np.any(c - r < box[:, 0]) or np.any(c + r > box[:, 1]):
+        raise ValueError(f"sphere at {c.tolist()} m with diameter {d} m is not inside "
+                         f"the box {box.tolist()} m")
+    before = dem.natoms
+    dem._send(f"create_atoms {atom_type} single {_num(c[0])} {_num(c[1])} {_num(c[2])} "
+              f"units box")
+    if dem.natoms != before + 1:
+        raise RuntimeError(f"create_atoms did not insert the sphere at {c.tolist()} "
+                           f"(log: {dem.log_path})")
+    new_id = int(dem.sorted_ids[-1])
+    dem._send(f"set atom {new_id} diameter {_num(d)} density {_num(rho)}")
+    return new_id
+
+
+def _num(x: float) -> str:
+    """A float as LIGGGHTS text, round-trip exact (as the data files write them)."""
+    return format(float(x), ".17g")
