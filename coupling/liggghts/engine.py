@@ -18,8 +18,8 @@ from typing import Literal, Self
 import numpy as np
 
 from coupling.deck_check import VariableValue, format_variables
-from coupling.liggghts import spheres
 from coupling.liggghts.library import AtomArrays, Handle, Library
+from coupling.liggghts.spheres import insert_many, insert_one
 from lbm.arguments import choice, integer, real, vector3
 
 #: Fix ID of ``couple/lb/onetoone`` in the bundled decks.
@@ -346,17 +346,17 @@ class Liggghts:
                    density_kg_m3: float, type: int = 1) -> int:
         """Insert one sphere at rest and return its atom id
         (:func:`coupling.liggghts.spheres.insert_one` gives the parameters and errors)."""
-        return spheres.insert_one(self, (x, y, z), diameter_m, density_kg_m3, type)
+        return insert_one(self, (x, y, z), diameter_m, density_kg_m3, type)
 
     def add_spheres(self, positions_m: np.ndarray, diameters_m: np.ndarray,
                     densities_kg_m3: np.ndarray, *,
                     periodic: Sequence[bool] = (False, False, False),
                     progress: Callable[[int], object] | None = None) -> np.ndarray:
         """Insert many spheres at rest (atom type 1), the same as :meth:`add_sphere` gives,
-        in O(N); return their atom ids in order (:func:`coupling.liggghts.spheres.insert`
+        in O(N); return their atom ids in order (:func:`coupling.liggghts.spheres.insert_many`
         gives the parameters and errors)."""
-        return spheres.insert(self, positions_m, diameters_m, densities_kg_m3, periodic,
-                              progress, _PATH_RE)
+        return insert_many(self, positions_m, diameters_m, densities_kg_m3, periodic,
+                           progress, _PATH_RE)
 
     def set_gravity(self, acceleration_m_s2: Sequence[float] | None) -> None:
         """Switch the wrapper's gravity on (a vector, m/s^2) or off (``None`` or zero).

@@ -24,7 +24,7 @@ from lbm.arguments import integer, real
 if TYPE_CHECKING:
     from coupling.liggghts.engine import Liggghts
 
-__all__ = ["READ_DATA_CHUNK", "check_spheres", "data_text", "insert", "insert_one"]
+__all__ = ["READ_DATA_CHUNK", "check_spheres", "data_text", "insert_many", "insert_one"]
 
 #: Spheres per ``read_data ... add`` file.  Each call walks every atom once, and inside
 #: one call LIGGGHTS re-initialises the per-atom fix values of all the file's atoms read
@@ -79,7 +79,7 @@ def data_text(first_id: int, positions_m: np.ndarray, diameters_m: np.ndarray,
             + "".join([line % (first_id + k, *v) for k, v in enumerate(values)]))
 
 
-def insert(dem: Liggghts, positions_m: object, diameters_m: object,
+def insert_many(dem: Liggghts, positions_m: object, diameters_m: object,
            densities_kg_m3: object, periodic: Sequence[bool],
            progress: Callable[[int], object] | None, path_re: re.Pattern[str]
            ) -> np.ndarray:
