@@ -107,6 +107,9 @@ class CoupledSimulation:
         self._em_force_time = -math.inf
         self._hydro_force = np.zeros((self.particles.n, 3))
         self._hydro_torque = np.zeros((self.particles.n, 3))
+        #: Buoyant weight (rho_p - rho_f) V g [N] of each particle with a fluid (the
+        #: DEM-only weight m g is LIGGGHTS' ``fix gravity``).
+        self._gravity_force = np.zeros((self.particles.n, 3))
         self._last_good: dict[str, Any] | None = None
         #: The buffer the first fluid step after a good health check writes into instead
         #: of the one holding the good state (:meth:`_remember_good`).
@@ -160,6 +163,7 @@ class CoupledSimulation:
                 self.active_parts.append("imb")
         if self.particles.n:
             self._build_em()
+            self._build_gravity()
             self.active_parts.append("walls")
         # allocate (and fault in) the last-good-state buffer now, not in the first timed
         # step of run(): its page faults varied by ~40 ms between runs of fracture_35
@@ -362,6 +366,20 @@ class CoupledSimulation:
             self.em = em
             self.active_parts.extend(terms)
 
+    def _build_gravity(self) -> None:
+        """``[gravity]`` (:mod:`coupling.forces`): with a fluid the buoyant weight of each
+        particle joins its external force; without one LIGGGHTS applies ``m g``."""
+        s = self.scene
+        if s.gravity is None:
+            return
+        if s.fluid.enabled:
+            from coupling.forces import buoyant_weight_n
+
+            self._gravity_force = buoyant_weight_n(s, self.particles)
+        else:
+            self.dem.set_gravity(s.gravity.acceleration_m_s2)
+        self.active_parts.append("gravity")
+
     # ------------------------------------------------------------------ state access
     def _dem_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         dem = self.dem
@@ -434,7 +452,8 @@ class CoupledSimulation:
                        or self.step % every == 0)
             force = self._em_forces(t) if refresh else self._em_force
             t0 = time.perf_counter()
-            dem.set_external(self._hydro_force + force, self._hydro_torque)
+            dem.set_external(self._hydro_force + force + self._gravity_force,
+                             self._hydro_torque)
             dem.run(nsub, walls="mean")
             self.timings["dem"] += time.perf_counter() - t0
             for w in walls:

@@ -163,6 +163,58 @@ def stokes_terminal_speed(F0_n: float, radius_m: float, viscosity_pa_s: float) -
     )
 
 
+def schiller_naumann_drag_factor(reynolds: float) -> float:
+    """Drag of a sphere over its Stokes drag, ``1 + 0.15 Re^0.687`` (Schiller & Naumann
+    1933; within about 5 % of the standard drag curve for ``Re < 800``, Clift, Grace &
+    Weber 1978, Table 5.2), ``Re = rho_f u d / mu``."""
+    re = _real("reynolds", reynolds)
+    if re < 0.0:
+        raise ValueError(f"reynolds must be >= 0, got {reynolds!r}")
+    return 1.0 + 0.15 * re ** 0.687
+
+
+def settling_terminal_speed(diameter_m: float, particle_density_kg_m3: float,
+                            fluid_density_kg_m3: float, viscosity_pa_s: float,
+                            gravity_m_s2: float) -> float:
+    """Terminal settling speed [m/s] of a sphere in an unbounded fluid at rest.
+
+    The buoyant weight balances the drag with the Schiller & Naumann correction
+    (:func:`schiller_naumann_drag_factor`)::
+
+        |rho_p - rho_f| V g = 3 pi mu d u (1 + 0.15 Re^0.687),   Re = rho_f u d / mu,
+
+    solved for ``u`` by bisection between 0 and the Stokes speed
+    ``|rho_p - rho_f| g d^2 / (18 mu)`` (the left side grows monotonically with ``u``).
+    A light particle (``rho_p < rho_f``) rises at the same speed; walls slow a sphere
+    further.
+
+    Parameters
+    ----------
+    diameter_m : sphere diameter d [m], > 0.
+    particle_density_kg_m3, fluid_density_kg_m3 : rho_p, rho_f [kg m^-3], > 0.
+    viscosity_pa_s : dynamic viscosity mu [Pa s], > 0.
+    gravity_m_s2 : magnitude g of the gravitational acceleration [m s^-2], >= 0.
+    """
+    d = _positive("diameter_m", diameter_m)
+    rho_p = _positive("particle_density_kg_m3", particle_density_kg_m3)
+    rho_f = _positive("fluid_density_kg_m3", fluid_density_kg_m3)
+    mu = _positive("viscosity_pa_s", viscosity_pa_s)
+    g = _real("gravity_m_s2", gravity_m_s2)
+    if g < 0.0:
+        raise ValueError(f"gravity_m_s2 must be >= 0 (a magnitude), got {gravity_m_s2!r}")
+    stokes = abs(rho_p - rho_f) * g * d * d / (18.0 * mu)
+    lo, hi = 0.0, stokes
+    for _ in range(200):
+        u = 0.5 * (lo + hi)
+        if u * schiller_naumann_drag_factor(rho_f * u * d / mu) > stokes:
+            hi = u
+        else:
+            lo = u
+        if hi - lo <= 1e-15 * stokes:
+            break
+    return 0.5 * (lo + hi)
+
+
 def peak_speed_estimate(
     F0_n: float,
     omega_rad_s: float,

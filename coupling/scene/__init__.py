@@ -26,6 +26,8 @@ Sections (TOML tables) and the dataclass each one becomes:
 ``[fields.electric]``  :class:`ElectricField`; ``[fields.magnetic]``: :class:`MagneticField`
 ``[coulomb]``          :class:`Coulomb`; ``[biot_savart]``: :class:`BiotSavart`
 ``[body_force]``       :class:`BodyForce`
+``[gravity]``          :class:`Gravity` (the particles' buoyant weight; no hydrostatic
+                       pressure in the fluid)
 ``[run]``              :class:`Run`
 ``[output]``           :class:`Output`
 =====================  ==============================================================

@@ -1,6 +1,6 @@
 """Estimates the scene pre-flight and the coupled driver share.
 
-The particle speed under the applied electric field (:func:`particle_speed_estimate`), its
+The particle speed under the applied fields and gravity (:func:`particle_speed_estimate`), its
 lattice Mach number (:func:`lattice_mach`) and the refusal above ``lattice.mach_limit``
 (:func:`mach_problem`), and the LIGGGHTS neighbour skin sized for that speed
 (:func:`neighbor_skin_m`).  The pre-flight (:class:`coupling.scene.Scene`) applies them to
@@ -83,24 +83,32 @@ def mach_problem(speed_m_s: float, mach: float, mach_limit: float) -> str | None
 
 def particle_speed_estimate(s: Scene, bodies: Iterable[tuple[float, float, float, float]]
                             ) -> float:
-    """Largest estimated particle speed [m/s] under the applied electric field.
+    """Largest estimated particle speed [m/s] under the applied fields and gravity.
 
     ``bodies`` are ``(diameter_m, density_kg_m3, charge_c, initial_speed_m_s)`` tuples.
+    Each body's estimate is the speed of the electric forcing plus the settling speed
+    under ``[gravity]`` (the two add at most), or its initial speed if larger.
 
-    With a fluid: the periodic steady state of a free sphere driven by q E0 sin(w t),
-    the velocity amplitude of :func:`lbm.analytic.oscillating_sphere_response`
-    (|U| = q E0 / sqrt(R^2 + w^2 M^2), Landau & Lifshitz section 24), or the Stokes
-    terminal speed q E0 / (6 pi mu a) (:func:`lbm.analytic.stokes_terminal_speed`) for a
-    static field; without a fluid the largest speed of free acceleration from rest,
-    2 q E0 / (m w) after half a period (infinite for a static field).  The start-up
-    transient can exceed the steady amplitude (up to about twice, inertia-dominated),
-    which the run-time Mach guard catches.
+    Electric forcing with a fluid: the periodic steady state of a free sphere driven by
+    q E0 sin(w t), the velocity amplitude of
+    :func:`lbm.analytic.oscillating_sphere_response` (|U| = q E0 / |Z|, Z = R - i w M,
+    Landau & Lifshitz section 24), or the Stokes terminal speed q E0 / (6 pi mu a)
+    (:func:`lbm.analytic.stokes_terminal_speed`) for a static field; without a fluid the
+    largest speed of free acceleration from rest, 2 q E0 / (m w) after half a period
+    (infinite for a static field).  The start-up transient can exceed the steady
+    amplitude (up to about twice, inertia-dominated), which the run-time Mach guard
+    catches.
+
+    Settling with a fluid: :func:`lbm.analytic.settling_terminal_speed` (Stokes drag with
+    the Schiller-Naumann correction) of the buoyant weight; without a fluid the speed of
+    free fall through the whole domain along g, ``sqrt(2 g H)``.
     """
     e0 = math.hypot(*s.electric.amplitude_n_c) if s.electric is not None else 0.0
     freq = s.electric.frequency_hz if s.electric is not None else 0.0
     omega = 2.0 * math.pi * freq
     rho_f = s.fluid.density_kg_m3 if s.fluid.enabled else None
     mu = s.fluid.viscosity_pa_s if s.fluid.enabled else None
+    g = math.hypot(*s.gravity.acceleration_m_s2) if s.gravity is not None else 0.0
     best = 0.0
     for diameter, rho_p, q, v0 in bodies:
         a = 0.5 * diameter
@@ -115,5 +123,20 @@ def particle_speed_estimate(s: Scene, bodies: Iterable[tuple[float, float, float
         else:
             u = analytic.oscillating_sphere_response(
                 f0, omega, a, rho_p, rho_f, mu).velocity_amplitude_m_s
+        if g > 0.0:
+            u += _settling_speed(s, diameter, rho_p, g)
         best = max(best, u, v0)
     return best
+
+
+def _settling_speed(s: Scene, diameter_m: float, rho_p: float, g: float) -> float:
+    """Settling speed [m/s] of one body under ``[gravity]`` (see
+    :func:`particle_speed_estimate`)."""
+    if s.fluid.enabled and s.fluid.density_kg_m3 is not None \
+            and s.fluid.viscosity_pa_s is not None:
+        return analytic.settling_terminal_speed(diameter_m, rho_p, s.fluid.density_kg_m3,
+                                                s.fluid.viscosity_pa_s, g)
+    accel = s.gravity.acceleration_m_s2 if s.gravity is not None else (0.0, 0.0, 0.0)
+    fall = sum(abs(gi) / g * length for gi, length in zip(accel, s.domain.extent_m,
+                                                          strict=True))
+    return math.sqrt(2.0 * g * fall)

@@ -89,7 +89,8 @@ def _build_material(data: Any, path: str, p: _Problems) -> Material | None:
 
 
 _TOP_KEYS = ("description", "domain", "fluid", "lattice", "particles", "packing", "materials",
-             "dem", "fields", "coulomb", "biot_savart", "body_force", "run", "output")
+             "dem", "fields", "coulomb", "biot_savart", "body_force", "gravity", "run",
+             "output")
 
 
 def scene_from_dict(d: Mapping[str, Any], *, source: str | None = None) -> Scene:
@@ -161,6 +162,7 @@ def scene_from_dict(d: Mapping[str, Any], *, source: str | None = None) -> Scene
     section("coulomb", sections.Coulomb, False)
     section("biot_savart", sections.BiotSavart, False)
     section("body_force", sections.BodyForce, False)
+    section("gravity", sections.Gravity, False)
     section("run", sections.Run, True)
     section("output", sections.Output, False)
 

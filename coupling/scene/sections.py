@@ -35,6 +35,7 @@ __all__ = [
     "ElectricField",
     "Fluid",
     "FractureDomain",
+    "Gravity",
     "Lattice",
     "MagneticField",
     "Output",
@@ -592,6 +593,32 @@ class BodyForce:
         p = _Problems()
         if p.vector("acceleration_m_s2", self.acceleration_m_s2):
             _floatify(self, (), ("acceleration_m_s2",))
+        p.raise_if_any()
+
+
+@dataclass(frozen=True)
+class Gravity:
+    """Gravity on the particles ``[gravity]`` (none without the section).
+
+    With a fluid each particle feels its buoyant weight ``(rho_p - rho_f) V g`` as an
+    external force; the fluid itself feels no net body force from gravity: in a closed
+    box gravity is balanced by a hydrostatic pressure gradient, which is not simulated
+    (the lattice pressure is the dynamic pressure only, and ``rho_f V g`` of that
+    gradient is the buoyancy already in the particle's force).  Without a fluid
+    (DEM-only) the particles feel their full weight ``m g`` (LIGGGHTS ``fix gravity``).
+    A ``[body_force]`` that drives the fluid acts as well, independently.
+    """
+
+    acceleration_m_s2: Vector
+    """Gravitational acceleration g [m s^-2], e.g. ``[0, 0, -9.81]``; not zero."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        if p.vector("acceleration_m_s2", self.acceleration_m_s2):
+            _floatify(self, (), ("acceleration_m_s2",))
+            if not any(self.acceleration_m_s2):
+                p.add("acceleration_m_s2", "is zero; remove the [gravity] section for no "
+                      f"gravity, got {list(self.acceleration_m_s2)!r}")
         p.raise_if_any()
 
 

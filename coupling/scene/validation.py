@@ -34,6 +34,7 @@ from coupling.scene.sections import (
     ElectricField,
     Fluid,
     FractureDomain,
+    Gravity,
     Lattice,
     MagneticField,
     Output,
@@ -86,6 +87,8 @@ class Scene:
     """Particle-particle Biot-Savart forces ``[biot_savart]``."""
     body_force: BodyForce = field(default_factory=BodyForce)
     """Fluid body force ``[body_force]``."""
+    gravity: Gravity | None = None
+    """Gravity on the particles ``[gravity]``; None: none."""
     output: Output = field(default_factory=Output)
     """Output settings ``[output]``."""
     description: str = ""
@@ -145,6 +148,8 @@ class Scene:
         out["coulomb"] = _plain(self.coulomb)
         out["biot_savart"] = _plain(self.biot_savart)
         out["body_force"] = _plain(self.body_force)
+        if self.gravity is not None:
+            out["gravity"] = _plain(self.gravity)
         out["run"] = _plain(self.run)
         out["output"] = _plain(self.output)
         return out
@@ -167,7 +172,7 @@ _SECTION_TYPES: dict[str, tuple[type, ...]] = {
 }
 _OPTIONAL_TYPES: dict[str, type] = {
     "lattice": Lattice, "packing": Packing, "dem": Dem, "electric": ElectricField,
-    "magnetic": MagneticField,
+    "magnetic": MagneticField, "gravity": Gravity,
 }
 _SECTION_PATHS = {"electric": "fields.electric", "magnetic": "fields.magnetic"}
 
@@ -267,6 +272,10 @@ def _check_scene(s: Scene, p: _Problems) -> Derived | None:
             _check_inside(p, f"particles[{i}].position_m", pt.position_m, 0.5 * pt.diameter_m,
                           extent, dom.periodic)
     _check_overlaps(p, s.particles)
+    if s.gravity is not None and not s.has_particles:
+        p.add("gravity", "acts on particles only and the scene has none (the fluid's "
+              "weight is balanced by the hydrostatic pressure, which is not simulated); "
+              "to drive the fluid use [body_force]")
     if s.packing is not None:
         check_material("packing.material", s.packing.material)
         if not isinstance(dom, FractureDomain):
