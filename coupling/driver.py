@@ -110,6 +110,9 @@ class CoupledSimulation:
         #: Buoyant weight (rho_p - rho_f) V g [N] of each particle with a fluid (the
         #: DEM-only weight m g is LIGGGHTS' ``fix gravity``).
         self._gravity_force = np.zeros((self.particles.n, 3))
+        #: The inner-fluid correction (``lattice.inner_fluid = "measured"``,
+        #: :class:`coupling.forces.InnerFluid`).
+        self._inner: Any = None
         self._last_good: dict[str, Any] | None = None
         #: The buffer the first fluid step after a good health check writes into instead
         #: of the one holding the good state (:meth:`_remember_good`).
@@ -340,6 +343,10 @@ class CoupledSimulation:
                                0.5 * self.particles.diameters_m / dx,
                                vel * self.units.dt_s / dx, om * self.units.dt_s,
                                ids=np.arange(1, self.particles.n + 1))
+        if lat.inner_fluid == "measured":
+            from coupling.forces import InnerFluid
+
+            self._inner = InnerFluid(self.imb, self.fluid.f)
 
     def _build_em(self) -> None:
         from coupling.em import ElectromagneticForces, UniformField
@@ -424,6 +431,10 @@ class CoupledSimulation:
         t2 = time.perf_counter()
         _, self._hydro_force, self._hydro_torque = self.imb.forces_si(
             dx, dt, self.units.rho_kg_m3)
+        if self._inner is not None:
+            force, torque = self._inner.correction(fl.f, dx, dt, self.units.rho_kg_m3)
+            self._hydro_force += force
+            self._hydro_torque += torque
         t3 = time.perf_counter()
         self.timings["imb_map"] += t1 - t0
         self.timings["lbm"] += t2 - t1
@@ -519,6 +530,8 @@ class CoupledSimulation:
         if self.dem is not None and self.particles.n:
             pos, vel, om = self._dem_state()
             state.update(positions_m=pos, velocities_m_s=vel, omega_rad_s=om)
+        if self._inner is not None:
+            state.update(self._inner.state())
         self._last_good = state
 
     def _checkpoint_arrays(self) -> dict[str, np.ndarray]:
@@ -528,6 +541,8 @@ class CoupledSimulation:
         if self.dem is not None and self.particles.n:
             pos, vel, om = self._dem_state()
             arrays.update(positions_m=pos, velocities_m_s=vel, omega_rad_s=om)
+        if self._inner is not None:
+            arrays.update(self._inner.state())
         return arrays
 
     def _write_checkpoint(self, arrays: dict[str, np.ndarray], step: int) -> Path:
@@ -567,6 +582,8 @@ class CoupledSimulation:
                 self.imb.update_particles((pos - self._origin_m) / dx,
                                           arrays["velocities_m_s"] * (dt / dx),
                                           arrays["omega_rad_s"] * dt)
+                if self._inner is not None:
+                    self._inner.restore(arrays, self.fluid.f)
         self.step = int(ck.step)
         return self.step
 

@@ -2186,6 +2186,24 @@ class IMBCoupling:
         return self.cov_mom[:, :self.n_cov].copy()
 
     # -- results -----------------------------------------------------------------------
+    def interior_momentum(self, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(P (n, 3), L (n, 3)): momentum and angular momentum about the centre of the
+        fluid each particle covers in ``f`` (``sum B c f`` over its entries, lattice
+        units; :mod:`lbm.imb_interior`; allocates)."""
+        from lbm.imb_interior import _C, interior_momentum
+
+        self.check_populations(f)
+        n = self.ids.size
+        momentum = np.zeros((n, 3))
+        angular = np.zeros((n, 3))
+        nz, ny, nx = self.shape
+        px, py, pz = self.periodic
+        interior_momentum(f.reshape(f.shape[0], -1), _C,
+                          (self.offsets, self.counts, self.entry_node, self.entry_b,
+                           self.entry_ijk), self.positions, (nx, ny, nz, px, py, pz),
+                          momentum, angular)
+        return momentum, angular
+
     def force_of(self, particle_id: int) -> tuple[np.ndarray, np.ndarray]:
         """(force (3,), torque (3,)) of the last step on the particle ``particle_id``."""
         if int(particle_id) not in self._id_row:

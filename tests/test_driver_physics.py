@@ -7,6 +7,7 @@ from __future__ import annotations
 import copy
 
 import numpy as np
+import pytest
 
 from coupling.driver import CoupledSimulation
 from coupling.output import open_results
@@ -51,5 +52,51 @@ def test_dem_only_gravity_goes_to_liggghts(tmp_path):
     t, vz = records(tmp_path, "particles/time_s", "particles/velocity_m_s")
     # free fall from rest, exactly g t (velocity Verlet; before any contact)
     np.testing.assert_allclose(vz[:, 0, 2], -9.81 * t, rtol=1e-9, atol=1e-15)
+
+
+# ------------------------------------------------------------------------------ inner fluid
+
+
+def _released(rho_p, inner, tmp_path):
+    """A sphere released with a velocity (and gravity unless neutrally buoyant) in the
+    small box on a finer lattice (32^3 nodes, a/dx = 4, tau = 1, where the interior
+    carries most of rho_f V); returns the velocity records."""
+    d = box_scene(run={"seconds": 0.01}, dem={"substeps": 40})  # Rayleigh time 14 us
+    d["lattice"] = {"dx_m": 7.5e-5, "tau": 1.0, "inner_fluid": inner}
+    p = d["particles"][0]
+    p["density_kg_m3"] = rho_p
+    p["velocity_m_s"] = [2e-3, 0.0, 0.0]
+    if rho_p != 1000.0:
+        d["gravity"] = {"acceleration_m_s2": [0.0, 0.0, -9.81]}
+    run(d, tmp_path)
+    (v,) = records(tmp_path, "particles/velocity_m_s")
+    return v[:, 0]
+
+
+def _roughness(series):
+    """Largest step-to-step zig-zag |x_{n+1} - 2 x_n + x_{n-1}| after the first 5 steps,
+    over the largest |x| (an explicit update that is unstable alternates its sign)."""
+    x = np.asarray(series)
+    return float(np.abs(np.diff(x[5:], 2)).max() / np.abs(x).max())
+
+
+@pytest.mark.parametrize("rho_p", [1170.0, 1000.0, 800.0])
+def test_inner_fluid_correction_is_stable_near_and_below_neutral_buoyancy(rho_p, tmp_path):
+    """The correction cancels the interior's share of the IMB force in the step that
+    sets it (coupling.forces.InnerFluid), so the update stays smooth at rho_p/rho_f =
+    1.17, 1.0 and 0.8; without it the particle carries rho_f V of extra inertia that the
+    explicit update sees one step late, and rho_p < rho_f zig-zags."""
+    v = _released(rho_p, "measured", tmp_path / "measured")
+    assert np.isfinite(v).all()
+    # smooth: measured 1e-3..1e-2 here; an unstable update gives O(1)
+    assert _roughness(v[:, 0]) < 0.05
+    # the viscous fluid slows the released sphere
+    assert 0.0 < v[-1, 0] < 0.5 * 2e-3
+
+
+def test_without_the_correction_a_light_sphere_zig_zags(tmp_path):
+    """The contrast of the test above (the mutation it guards against)."""
+    v = _released(800.0, "none", tmp_path)
+    assert not np.isfinite(v).all() or _roughness(v[:, 0]) > 0.5
 
 

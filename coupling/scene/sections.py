@@ -22,8 +22,10 @@ __all__ = [
     "COULOMB_K_N_M2_C2",
     "DOMAINS",
     "IMB_WEIGHTINGS",
+    "INNER_FLUID_MODELS",
     "LIGGGHTS_MIN_YOUNGS_MODULUS_PA",
     "MATERIAL_KEYS",
+    "OMIT_DEFAULT",
     "PRECISIONS",
     "SOLID_OPERATORS",
     "BiotSavart",
@@ -53,6 +55,11 @@ __all__ = [
 COULOMB_K_N_M2_C2 = 8.9875517923e9
 
 Vector = tuple[float, float, float]
+
+#: ``metadata`` of a section field that :meth:`coupling.scene.Scene.to_dict` leaves out
+#: while it holds its default (keys added to a section after scenes were hashed: the
+#: scenes that do not use them keep their dict, and so their sweep point hashes).
+OMIT_DEFAULT = {"omit_default": True}
 
 
 def section_fields(section: Any) -> list[dataclasses.Field[Any]]:
@@ -304,6 +311,9 @@ PRECISIONS = ("float64", "float32")
 IMB_WEIGHTINGS = ("eps", "noble_torczynski")
 #: Allowed ``lattice.solid_operator`` values: NBB (Eq. 17), SP (Eq. 18), HBB (Eq. 19).
 SOLID_OPERATORS = ("nbb", "sp", "hbb")
+#: Allowed ``lattice.inner_fluid`` values: give the change of the momentum of the fluid
+#: inside each particle back to it (``"measured"``), or not (``"none"``).
+INNER_FLUID_MODELS = ("measured", "none")
 
 
 @dataclass(frozen=True)
@@ -339,6 +349,11 @@ class Lattice:
     rotation are used every step).  0 (default): every particle re-mapped every step.
     Measured for an a/dx = 3 sphere (``lbm.imb.SUGGESTED_REMAP_TOLERANCE``): at 0.05 dx the
     mean drag changes by 1.3e-5 of itself and the step-to-step force by 0.09 % rms."""
+    inner_fluid: str = field(default="measured", metadata=OMIT_DEFAULT)
+    """The fluid inside each particle: ``"measured"`` (default) returns the change of its
+    momentum and angular momentum to the particle every step (the IMB force charges the
+    particle for accelerating it; :class:`coupling.driver.CoupledSimulation`), ``"none"``
+    leaves the particle carrying it (an extra inertia of up to ``rho_f V``)."""
 
     def __post_init__(self) -> None:
         p = _Problems()
@@ -354,6 +369,7 @@ class Lattice:
         p.integer("subcell_resolution", self.subcell_resolution, ge=1)
         p.number("mach_limit", self.mach_limit, gt=0.0, le=1.0)
         p.number("remap_tolerance", self.remap_tolerance, ge=0.0, le=0.5)
+        p.string("inner_fluid", self.inner_fluid, choices=INNER_FLUID_MODELS)
         p.raise_if_any()
         _floatify(self, ("dx_m", "tau", "dt_s", "mach_limit", "remap_tolerance"))
 

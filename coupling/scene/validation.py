@@ -120,7 +120,10 @@ class Scene:
         """The scene as nested dicts/lists of plain values (TOML/JSON-ready).
 
         ``scene_from_dict(scene.to_dict()) == scene``; defaults are written out and
-        absent optional values (None) left out.
+        absent optional values (None) left out, as are absent sections added later
+        (``[gravity]``) and keys added later while at their default
+        (:data:`~coupling.scene.sections.OMIT_DEFAULT`), so that existing scenes keep
+        their dict (and their sweep point hashes).
         """
         out: dict[str, Any] = {}
         if self.description:
@@ -159,7 +162,8 @@ def _plain(obj: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for f in section_fields(obj):
         value = getattr(obj, f.name)
-        if value is None:
+        if value is None or (f.metadata.get("omit_default") and value == f.default):
+            continue
             continue
         out[f.name] = list(value) if isinstance(value, tuple) else value
     return out
