@@ -36,7 +36,7 @@ from typing import Any, Self
 import numpy as np
 
 from coupling.particles import ParticleSet, scene_particles
-from coupling.run_summary import RunSummary, SimulationError
+from coupling.run_summary import CONDITION_MET, RunSummary, SimulationError
 from coupling.scene import (
     BoxDomain,
     FractureDomain,
@@ -70,14 +70,23 @@ class CoupledSimulation:
     progress : show a progress bar (tqdm) on stderr.
     health_interval : coupled steps between health checks (>= 1).
     overwrite : replace an existing ``results.h5``.
+    stop_when : a callable ``stop_when(sim) -> str | None`` called after every coupled
+        step (with ``sim.step`` done and recorded); a non-empty string ends the run with
+        the status ``"condition met: <string> at step N"``, as ``[run.stop_when]`` does
+        (:meth:`stop_reason`).
     """
 
     def __init__(self, scene: Scene, out_dir: str | Path, *, scene_toml: str | None = None,
                  base_dir: str | Path | None = None, progress: bool = True,
-                 health_interval: int = 50, overwrite: bool = True) -> None:
+                 health_interval: int = 50, overwrite: bool = True,
+                 stop_when: Callable[[CoupledSimulation], str | None] | None = None) -> None:
         if not isinstance(scene, Scene):
             raise TypeError(f"scene must be a coupling.scene.Scene, got {type(scene).__name__}")
         health_interval = integer("health_interval", health_interval, ge=1)
+        if stop_when is not None and not callable(stop_when):
+            raise TypeError(f"stop_when must be a callable (sim) -> str | None, got "
+                            f"{type(stop_when).__name__}")
+        self.stop_when = stop_when
         self.scene = scene
         self.out_dir = Path(out_dir)
         self.scene_toml = scene_toml
@@ -499,6 +508,24 @@ class CoupledSimulation:
                             f"mach_limit {limit:g}; use a smaller dt or a weaker forcing")
         return None
 
+    def stop_reason(self) -> str | None:
+        """Why the run should end now: a ``[run.stop_when]`` condition
+        (:func:`coupling.stopping.stop_reason`), then the ``stop_when`` callable; or
+        None."""
+        if self.scene.run.stop_when is not None and self.dem is not None and self.particles.n:
+            from coupling.stopping import stop_reason
+
+            pos, vel, _ = self._dem_state()
+            reason = stop_reason(self.scene, self.step * self.step_dt_s, pos, vel,
+                                 0.5 * self.particles.diameters_m)
+            if reason is not None:
+                return reason
+        if self.stop_when is not None:
+            reason = self.stop_when(self)
+            if reason:
+                return str(reason)
+        return None
+
     def _keep_good_buffer(self) -> None:
         """After the first fluid step since a good health check: the buffer the next step
         would write into holds the good state, so give the fluid the spare one instead."""
@@ -696,6 +723,10 @@ class CoupledSimulation:
                     bar.update(1)
                     if self.step % 20 == 0:
                         bar.set_postfix_str(f"t={self.step * self.step_dt_s:.4g} s")
+                met = self.stop_reason()
+                if met is not None:
+                    status = f"{CONDITION_MET}: {met} at step {self.step}"
+                    break
         except SimulationError as exc:
             status = f"stopped: {exc}"
             error = exc
@@ -704,7 +735,9 @@ class CoupledSimulation:
             if bar is not None:
                 bar.close()
             summary = self._summary(status, wall, h5)
-            if error is None:
+            if error is None and status.startswith(CONDITION_MET):
+                h5.mark_condition(status)
+            elif error is None:
                 h5.mark_completed()
             h5.close()
         if error is not None:

@@ -11,6 +11,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+#: Status prefix of a run that a ``[run.stop_when]`` condition (or a ``stop_when``
+#: callable) ended: ``"condition met: <which> at step N"``.  Not a failure: the run did
+#: what it was asked to, but not to the end of its duration.
+CONDITION_MET = "condition met"
+
 
 class SimulationError(RuntimeError):
     """A run stopped because its state went bad.
@@ -32,7 +37,9 @@ class RunSummary:
     """What a run did."""
 
     status: str
-    """``"completed"`` or ``"stopped: <reason>"``."""
+    """``"completed"`` (the whole duration), ``"condition met: <which> at step N"``
+    (ended by a stop condition, :data:`CONDITION_MET`) or ``"stopped: <reason>"`` (the
+    state went bad)."""
     steps: int
     """Coupled steps done."""
     simulated_s: float

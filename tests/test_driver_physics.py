@@ -5,6 +5,7 @@ fields, periodic boxes and wall materials."""
 from __future__ import annotations
 
 import copy
+import math
 
 import numpy as np
 import pytest
@@ -42,6 +43,36 @@ def run(d, path, **kwargs):
 def records(path, *names):
     with open_results(path / "results.h5") as f:
         return [f[name][:] for name in names]
+
+
+# ------------------------------------------------------------------------------ gravity
+
+
+def test_sphere_settles_onto_the_bottom_wall_and_rests_there(tmp_path):
+    """Quartz in a viscous fluid falls 0.9 mm, lands (DEM contact) and comes to rest on
+    the wall, which then carries exactly its buoyant weight; no drift into the wall."""
+    d = box_scene(gravity={"acceleration_m_s2": [0.0, 0.0, -9.81]},
+                  run={"seconds": 0.12, "stop_when": {"speed_below_m_s": 1e-5,
+                                                      "after_s": 0.09}})
+    scene, summary = run(d, tmp_path)
+    assert summary.status.startswith("condition met: every particle is slower")
+    assert "gravity" in summary.active_parts
+    z, vz = records(tmp_path, "particles/position_m", "particles/velocity_m_s")
+    z, vz = z[:, 0, 2], vz[:, 0, 2]
+    r = 0.3e-3
+    # it fell at close to its terminal speed (Stokes 32 mm/s, less the wall effects)
+    assert -vz.min() > 0.01
+    # at rest on the wall: the static Hertz overlap under 1.8 uN is 0.06 um
+    assert abs(z[-1] - r) < 1e-7
+    # and stays there: the last 100 records move by less than 0.01 um
+    assert np.ptp(z[-100:]) < 1e-8
+    (wall,) = records(tmp_path, "walls/zlo")
+    p = scene.particles[0]
+    weight = (p.density_kg_m3 - 1000.0) * math.pi / 6 * p.diameter_m ** 3 * 9.81
+    # the force on the wall is the particle's push (-z), its buoyant weight once at rest
+    # (the fluid's force then vanishes): 1 % covers the residual hydrodynamic force of
+    # the last settling motion
+    assert wall[-1, 2] == pytest.approx(-weight, rel=1e-2)
 
 
 def test_dem_only_gravity_goes_to_liggghts(tmp_path):
@@ -98,5 +129,32 @@ def test_without_the_correction_a_light_sphere_zig_zags(tmp_path):
     """The contrast of the test above (the mutation it guards against)."""
     v = _released(800.0, "none", tmp_path)
     assert not np.isfinite(v).all() or _roughness(v[:, 0]) > 0.5
+
+
+# ------------------------------------------------------------------------------ stop_when
+
+
+def test_stop_callback_ends_the_run_with_its_reason(tmp_path):
+    d = box_scene(run={"seconds": 0.01})
+
+    def at_three(sim):
+        return "three steps done" if sim.step == 3 else None
+
+    _, summary = run(d, tmp_path, stop_when=at_three)
+    assert summary.status == "condition met: three steps done at step 3"
+    assert summary.steps == 3
+    with open_results(tmp_path / "results.h5") as f:
+        assert f.attrs["status"] == summary.status
+        assert f["particles/step"][:].tolist() == [0, 1, 2, 3]
+
+
+def test_stop_when_gap_to_a_wall(tmp_path):
+    d = box_scene(gravity={"acceleration_m_s2": [0.0, 0.0, -9.81]},
+                  run={"seconds": 0.1, "stop_when": {"wall": "zlo", "gap_below_m": 3e-4}})
+    _, summary = run(d, tmp_path)
+    assert summary.status.startswith("condition met: particle 1 is ")
+    (z,) = records(tmp_path, "particles/position_m")
+    gap = z[:, 0, 2] - 0.3e-3
+    assert gap[-1] < 3e-4 <= gap[-2]        # stopped at the first step below
 
 

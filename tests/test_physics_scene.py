@@ -104,3 +104,21 @@ def test_dem_only_gravity_estimate_is_the_free_fall_through_the_box():
         math.sqrt(2 * 9.81 * 2.4e-3), rel=1e-12)
 
 
+# ------------------------------------------------------------------------------ stop_when
+
+
+def test_stop_when_checks():
+    def with_stop(stop):
+        return settling_box(run={"seconds": 0.01, "stop_when": stop})
+
+    assert "unknown wall" in problems(with_stop({"wall": "bottom", "gap_below_m": 1e-4}))[
+        "run.stop_when.wall"]
+    assert "give at least one condition" in problems(with_stop({}))["run.stop_when"]
+    assert "run.stop_when.gap_below_m" in problems(with_stop({"wall": "zlo"}))
+    assert "run.stop_when.after_s" in problems(with_stop({"speed_below_m_s": 1e-3,
+                                                          "after_s": 0.02}))
+    assert "run.stop_when.speeed_below_m_s" in problems(with_stop({"speeed_below_m_s": 1}))
+    ok = scene_from_dict(with_stop({"speed_below_m_s": 1e-3, "after_s": 0.005}))
+    assert ok.run.stop_when.speed_below_m_s == 1e-3
+
+

@@ -22,8 +22,9 @@ Every dataset is chunked and resizable along its first axis.  The file is opened
 HDF5 single-writer/multiple-reader (SWMR) mode once its layout is made, so readers may
 open it (``h5py.File(path, "r", swmr=True)``) while a run writes, and a run that is
 killed leaves the file readable with every record up to the last flush.  The ``status``
-attribute is ``"running"`` while writing, then ``"completed"`` or
-``"stopped: <reason> at step N"``; a killed run leaves ``"running"``.  Open results with
+attribute is ``"running"`` while writing, then ``"completed"``, ``"condition met: <which>
+at step N"`` (a ``[run.stop_when]`` condition ended the run) or ``"stopped: <reason> at
+step N"`` (its state went bad); a killed run leaves ``"running"``.  Open results with
 :func:`open_results` (read-only, SWMR): a file whose writer was killed keeps HDF5's
 "open for write" flag, which a plain ``h5py.File(path, "r")`` refuses (``h5clear -s``
 clears it) but an SWMR reader accepts.
@@ -434,6 +435,15 @@ class H5Writer:
     def mark_completed(self) -> None:
         """Set ``status = "completed"``."""
         self._set_status("completed")
+
+    def mark_condition(self, status: str) -> None:
+        """Set ``status`` to that of a run a stop condition ended, ``"condition met:
+        <which> at step N"`` (:data:`coupling.run_summary.CONDITION_MET`)."""
+        from coupling.run_summary import CONDITION_MET
+
+        if not isinstance(status, str) or not status.startswith(CONDITION_MET + ":"):
+            raise ValueError(f"status must start with {CONDITION_MET + ':'!r}, got {status!r}")
+        self._set_status(status)
 
     def mark_stopped(self, reason: str, step: int | None = None) -> None:
         """Set ``status = "stopped: <reason> at step N"`` (N: ``step`` or the last step)."""

@@ -163,7 +163,17 @@ def scene_from_dict(d: Mapping[str, Any], *, source: str | None = None) -> Scene
     section("biot_savart", sections.BiotSavart, False)
     section("body_force", sections.BodyForce, False)
     section("gravity", sections.Gravity, False)
-    section("run", sections.Run, True)
+    run_table = d.get("run")
+    if isinstance(run_table, Mapping) and "stop_when" in run_table:
+        # the sub-table [run.stop_when] is a section of its own
+        stop = _build(sections.StopWhen, run_table["stop_when"], "run.stop_when", p)
+        blocked |= stop is None
+        run_table = {k: v for k, v in run_table.items() if k != "stop_when"}
+        if stop is not None:
+            run_table["stop_when"] = stop
+        section("run", sections.Run, True, table={"run": run_table})
+    else:
+        section("run", sections.Run, True)
     section("output", sections.Output, False)
 
     fields_ = d.get("fields", {})

@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 
 from coupling.fracture import FractureGeometry
 from coupling.materials import CONTACT_FIELDS
-from coupling.scene.errors import SceneError, _floatify, _Problems, _set
+from coupling.scene.errors import SceneError, _floatify, _Problems, _set, _show
 
 __all__ = [
     "COULOMB_K_N_M2_C2",
@@ -44,6 +44,7 @@ __all__ = [
     "Packing",
     "Particle",
     "Run",
+    "StopWhen",
     "Vector",
     "domain_from_geometry",
     "geometry_from_domain",
@@ -639,8 +640,48 @@ class Gravity:
 
 
 @dataclass(frozen=True)
+class StopWhen:
+    """Conditions that end a run early ``[run.stop_when]``: it stops after the first
+    coupled step at which any given condition holds (checked from ``after_s`` on), with
+    the status ``"condition met: <which> at step N"``
+    (:data:`coupling.run_summary.CONDITION_MET`), which is no failure.  Give at least one
+    of ``gap_below_m`` (with ``wall``) and ``speed_below_m_s``.
+    """
+
+    wall: str | None = None
+    """The wall ``gap_below_m`` measures to, one of the domain's wall names (a box:
+    ``xlo, xhi, ylo, yhi, zlo, zhi`` on the axes with walls; a fracture: ``lower,
+    upper``)."""
+    gap_below_m: float | None = None
+    """Stop once the gap between some particle's surface and ``wall`` is below this [m]
+    (a plane wall: the centre's distance less the radius; a fracture wall: the distance
+    to its triangles less the radius)."""
+    speed_below_m_s: float | None = None
+    """Stop once every particle is slower than this [m/s] (a packing at rest)."""
+    after_s: float = 0.0
+    """Simulated time [s] from which the conditions are checked (a particle released
+    from rest is slower than any threshold at t = 0)."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        p.string("wall", self.wall, optional=True)
+        p.number("gap_below_m", self.gap_below_m, gt=0.0, optional=True)
+        p.number("speed_below_m_s", self.speed_below_m_s, gt=0.0, optional=True)
+        p.number("after_s", self.after_s, ge=0.0)
+        if self.gap_below_m is None and self.speed_below_m_s is None:
+            p.add("", "give at least one condition: gap_below_m (with wall) or "
+                  "speed_below_m_s")
+        if (self.gap_below_m is None) != (self.wall is None):
+            key = "wall" if self.wall is None else "gap_below_m"
+            p.add(key, "wall and gap_below_m go together; give both or neither")
+        p.raise_if_any()
+        _floatify(self, ("gap_below_m", "speed_below_m_s", "after_s"))
+
+
+@dataclass(frozen=True)
 class Run:
-    """Duration: exactly one of ``cycles`` (of the electric field) and ``seconds``."""
+    """Duration: exactly one of ``cycles`` (of the electric field) and ``seconds``; and
+    optionally conditions that end it earlier (``[run.stop_when]``, :class:`StopWhen`)."""
 
     cycles: float | None = None
     """Number of periods 1/f of ``fields.electric``; needs a frequency > 0."""
@@ -649,6 +690,8 @@ class Run:
     max_steps: int = 10_000_000
     """Largest number of coupled steps a run may need; a scene needing more (e.g. tau
     within 1e-9 of 1/2, which makes dt tiny) is refused instead of running for ever."""
+    stop_when: StopWhen | None = None
+    """Conditions that end the run early (:class:`StopWhen`); None: none."""
 
     def __post_init__(self) -> None:
         p = _Problems()
@@ -656,6 +699,9 @@ class Run:
         p.exactly_one("cycles", self.cycles, "seconds", self.seconds)
         p.number("cycles", self.cycles, gt=0.0, optional=True)
         p.number("seconds", self.seconds, gt=0.0, optional=True)
+        if self.stop_when is not None and not isinstance(self.stop_when, StopWhen):
+            p.add("stop_when", f"must be a table [run.stop_when], got "
+                  f"{_show(self.stop_when)}")
         p.raise_if_any()
         _floatify(self, ("cycles", "seconds"))
 

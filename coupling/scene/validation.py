@@ -11,6 +11,7 @@ numbers go to :attr:`Scene.derived`.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -164,6 +165,8 @@ def _plain(obj: Any) -> dict[str, Any]:
         value = getattr(obj, f.name)
         if value is None or (f.metadata.get("omit_default") and value == f.default):
             continue
+        if dataclasses.is_dataclass(value):
+            out[f.name] = _plain(value)
             continue
         out[f.name] = list(value) if isinstance(value, tuple) else value
     return out
@@ -346,6 +349,17 @@ def _check_scene(s: Scene, p: _Problems) -> Derived | None:
                   f"{step_dt:.3g} s for {duration:.3g} s, more than max_steps = "
                   f"{s.run.max_steps}; use a larger time step (tau further from 1/2, a "
                   "coarser dx_m) or a shorter run, or raise run.max_steps")
+
+    stop = s.run.stop_when
+    if stop is not None:
+        if stop.wall is not None and stop.wall not in dom.wall_names:
+            p.add("run.stop_when.wall", f"unknown wall {stop.wall!r} (the domain's walls: "
+                  f"{', '.join(dom.wall_names) or 'none'})")
+        if not s.has_particles:
+            p.add("run.stop_when", "its conditions are on particles and the scene has none")
+        if duration is not None and stop.after_s >= duration:
+            p.add("run.stop_when.after_s", f"must be < the run's duration {duration:g} s, "
+                  f"got {stop.after_s:g}")
 
     # particle speed and lattice Mach estimate
     speed = _speed_estimate(s)
