@@ -35,7 +35,13 @@ from typing import Any, Self
 
 import numpy as np
 
-from coupling.particles import ParticleSet, scene_particles
+from coupling.forces import periodic_weight_balance_m_s2
+from coupling.particles import (
+    ParticleSet,
+    insert_spheres,
+    scene_particles,
+    set_initial_motion,
+)
 from coupling.run_summary import CONDITION_MET, RunSummary, SimulationError
 from coupling.scene import (
     BoxDomain,
@@ -96,6 +102,8 @@ class CoupledSimulation:
         self.overwrite = bool(overwrite)
         self._check_supported()  # before packing: refuse unsupported scenes before any work
         self.particles = scene_particles(scene, self.base_dir, self.out_dir)
+        #: Fluid acceleration [m/s^2] balancing the particles' weight on periodic axes.
+        self._weight_balance = periodic_weight_balance_m_s2(scene, self.particles)
         self._speed_estimate_m_s = self._loaded_speed_estimate()
         self._check_loaded_mach()
         d = scene.derived
@@ -168,7 +176,7 @@ class CoupledSimulation:
         if s.fluid.enabled:
             self._build_fluid()
             self.active_parts.append("lbm")
-            if any(s.body_force.acceleration_m_s2):
+            if any(s.body_force.acceleration_m_s2) or self._weight_balance.any():
                 self.active_parts.append("body_force")
             if self.particles.n:
                 self._build_imb()
@@ -208,16 +216,21 @@ class CoupledSimulation:
             variables.update(box_x_m=lx, box_y_m=ly, box_z_m=lz)
             # box.in always defines its lattice-fill region `inner`; keep it non-empty
             variables["inner_margin_m"] = 0.25 * min(lx, ly, lz)
+            periodic = s.domain.periodic
+            for axis, per in zip("xyz", periodic, strict=True):
+                variables[f"walls_{axis}"] = 0 if per else 1
             dem.file(deck_path("box.in"), variables)
-            dem.declare_walls(plane=BOX_WALLS, chunk_steps=self._dem_chunks()[0])
+            walls = [w for w in BOX_WALLS if w in s.domain.wall_names]
+            dem.declare_walls(plane=walls, chunk_steps=self._dem_chunks()[0])
         else:  # pragma: no cover - guarded by _check_supported
             raise TypeError(f"domain: no DEM deck for {type(s.domain).__name__}")
-        for i in range(p.n):
-            x, y, z = p.positions_m[i]
-            dem.add_sphere(x, y, z, p.diameters_m[i], p.densities_kg_m3[i])
-        for i in range(p.n):
-            if np.any(p.velocities_m_s[i]):
-                dem.set_velocity(i + 1, p.velocities_m_s[i])
+        if any(periodic):
+            insert_spheres(dem, p, periodic)
+        else:
+            for i in range(p.n):
+                x, y, z = p.positions_m[i]
+                dem.add_sphere(x, y, z, p.diameters_m[i], p.densities_kg_m3[i])
+        set_initial_motion(dem, p)
         self.dem = dem
 
     def _loaded_speed_estimate(self) -> float:
@@ -247,26 +260,8 @@ class CoupledSimulation:
                  fracture_run_variables(self.scene, lower, upper, skin_m))
         dem.declare_walls(mesh=("lower", "upper"))
         p = self.particles
-        # Liggghts.add_sphere requires the whole sphere inside the box on every axis; in
-        # the slot x and y are periodic, so spheres may straddle the seam: insert them
-        # with the same two commands, checking only z against the box.
-        zlo, zhi = dem.box[2]
-        for i in range(p.n):
-            x, y, z = (float(c) for c in p.positions_m[i])
-            r = 0.5 * float(p.diameters_m[i])
-            if not (0.0 <= x < geometry.lx_m and 0.0 <= y < geometry.ly_m
-                    and zlo <= z - r and z + r <= zhi):
-                raise ValueError(f"particle {i + 1} at {[x, y, z]} m (radius {r} m) is not "
-                                 f"inside the DEM box (x, y periodic; z in [{zlo}, {zhi}])")
-            dem.command(f"create_atoms 1 single {x:.17g} {y:.17g} {z:.17g} units box")
-            dem.command(f"set atom {i + 1} diameter {p.diameters_m[i]:.17g} density "
-                        f"{p.densities_kg_m3[i]:.17g}")
-        if dem.natoms != p.n or not np.array_equal(dem.sorted_ids, np.arange(1, p.n + 1)):
-            raise RuntimeError(f"LIGGGHTS holds {dem.natoms} atoms after inserting {p.n} "
-                               f"(log: {dem.log_path})")
-        for i in range(p.n):
-            if np.any(p.velocities_m_s[i]):
-                dem.set_velocity(i + 1, p.velocities_m_s[i])
+        insert_spheres(dem, p, self.scene.domain.periodic)
+        set_initial_motion(dem, p)
 
     def _lattice_origin(self) -> np.ndarray:
         """SI position [m] of the lattice frame's corner: node (k, j, i) sits at
@@ -310,8 +305,8 @@ class CoupledSimulation:
         lat = s.lattice
         units = LatticeUnits(lat.dx_m, d.lbm_dt_s, s.fluid.density_kg_m3)
         nx, ny, nz = d.nodes
-        g = np.asarray(units.to_lattice(np.asarray(s.body_force.acceleration_m_s2),
-                                        "acceleration"), dtype=float)
+        accel = np.asarray(s.body_force.acceleration_m_s2) + self._weight_balance
+        g = np.asarray(units.to_lattice(accel, "acceleration"), dtype=float)
         solid = None
         self._origin_m = self._lattice_origin()
         if isinstance(s.domain, FractureDomain):

@@ -9,7 +9,9 @@ Gravity (``[gravity]``, :class:`coupling.scene.Gravity`)
     (:func:`buoyant_weight_n`); the fluid feels no net body force from gravity: its
     weight is balanced by a hydrostatic pressure gradient, which is not simulated (the
     lattice pressure is the dynamic part only), and that gradient's force on a particle,
-    ``-rho_f V g``, is the buoyancy already in its weight.  Without a fluid the
+    ``-rho_f V g``, is the buoyancy already in its weight.  Along a periodic axis nothing
+    carries the load, so the fluid gets the uniform body force that makes the total
+    external force zero (:func:`periodic_weight_balance_m_s2`).  Without a fluid the
     particles feel ``m g`` through LIGGGHTS' ``fix gravity``.
 
 Inner fluid (``lattice.inner_fluid``, :class:`InnerFluid`)
@@ -23,11 +25,13 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from coupling.scene import FractureDomain
+
 if TYPE_CHECKING:
     from coupling.driver import ParticleSet
     from coupling.scene import Scene
 
-__all__ = ["InnerFluid", "buoyant_weight_n"]
+__all__ = ["InnerFluid", "buoyant_weight_n", "periodic_weight_balance_m_s2"]
 
 
 def _volumes_m3(particles: ParticleSet) -> np.ndarray:
@@ -42,6 +46,31 @@ def buoyant_weight_n(scene: Scene, particles: ParticleSet) -> np.ndarray:
     g = np.asarray(scene.gravity.acceleration_m_s2, dtype=float)
     excess = (particles.densities_kg_m3 - scene.fluid.density_kg_m3) * _volumes_m3(particles)
     return excess[:, None] * g[None, :]
+
+
+def periodic_weight_balance_m_s2(scene: Scene, particles: ParticleSet) -> np.ndarray:
+    """Acceleration [m/s^2] of the fluid that balances the particles' buoyant weight
+    along the periodic axes (0 on axes with walls, and without ``[gravity]``).
+
+    Along an axis with walls the walls carry the load (through the fluid's pressure,
+    whose hydrostatic part is not simulated); along a periodic axis nothing does and the
+    whole suspension would accelerate.  As in simulations of sedimentation in periodic
+    boxes (Ladd 1994, J. Fluid Mech. 271:311, Sec. 3) the fluid then feels the uniform
+    body force that makes the total external force zero:
+    ``rho_f a (V_fluid_space - V_particles) = - sum (rho_p - rho_f) V g``.
+    """
+    if scene.gravity is None or not scene.fluid.enabled or not particles.n:
+        return np.zeros(3)
+    weight = buoyant_weight_n(scene, particles).sum(axis=0)
+    if isinstance(scene.domain, FractureDomain):
+        from coupling.fracture import fluid_volume_m3
+
+        space = fluid_volume_m3(scene.domain.geometry)
+    else:
+        space = float(np.prod(scene.domain.extent_m))
+    fluid_volume = space - float(_volumes_m3(particles).sum())
+    per = np.asarray(scene.domain.periodic, dtype=float)
+    return -per * weight / (scene.fluid.density_kg_m3 * fluid_volume)
 
 
 class InnerFluid:

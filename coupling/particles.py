@@ -1,23 +1,24 @@
-"""A scene's particles as arrays.
+"""A scene's particles as arrays, and their insertion into LIGGGHTS.
 
 :func:`scene_particles` collects the explicit or packed particles of a scene
-(:class:`ParticleSet`, id order, id = index + 1 in LIGGGHTS) for
-:class:`coupling.driver.CoupledSimulation` (both are importable from
-:mod:`coupling.driver` too).
+(:class:`ParticleSet`, id order, id = index + 1 in LIGGGHTS); :func:`insert_spheres` and
+:func:`set_initial_motion` put them into a DEM box whose deck is read.
+:class:`coupling.driver.CoupledSimulation` uses them (:class:`ParticleSet` and
+:func:`scene_particles` are importable from :mod:`coupling.driver` too).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 if TYPE_CHECKING:
     from coupling.scene import Scene
 
-__all__ = ["ParticleSet", "scene_particles"]
+__all__ = ["ParticleSet", "insert_spheres", "scene_particles", "set_initial_motion"]
 
 
 @dataclass(frozen=True)
@@ -77,4 +78,47 @@ def scene_particles(scene: Scene, base_dir: Path | None = None,
             material=pk.material)
     empty = np.zeros((0, 3))
     return ParticleSet(empty, empty.copy(), np.zeros(0), np.zeros(0), np.zeros(0), None)
+
+
+def insert_spheres(dem: Any, particles: ParticleSet,
+                   periodic: tuple[bool, bool, bool]) -> None:
+    """Insert the particles into a DEM box with periodic axes (ids 1..n in order).
+
+    :meth:`coupling.liggghts.Liggghts.add_sphere` requires the whole sphere inside the
+    box on every axis; on a periodic axis a sphere may straddle the seam, so insert with
+    the same two commands, checking the centre in ``[lo, hi)`` on periodic axes and the
+    whole sphere on the others.
+
+    Raises
+    ------
+    ValueError
+        A particle outside the box (before anything is sent for it).
+    RuntimeError
+        LIGGGHTS holds other atoms than the n inserted.
+    """
+    p = particles
+    box = dem.box
+    for i in range(p.n):
+        c = [float(v) for v in p.positions_m[i]]
+        r = 0.5 * float(p.diameters_m[i])
+        inside = all((lo <= x < hi) if per else (lo <= x - r and x + r <= hi)
+                     for x, (lo, hi), per in zip(c, box, periodic, strict=True))
+        if not inside:
+            raise ValueError(f"particle {i + 1} at {c} m (radius {r} m) is not inside the "
+                             f"DEM box {box.tolist()} m (periodic axes {list(periodic)}: "
+                             "centre in [lo, hi))")
+        dem.command(f"create_atoms 1 single {c[0]:.17g} {c[1]:.17g} {c[2]:.17g} units box")
+        dem.command(f"set atom {i + 1} diameter {p.diameters_m[i]:.17g} density "
+                    f"{p.densities_kg_m3[i]:.17g}")
+    if dem.natoms != p.n or not np.array_equal(dem.sorted_ids, np.arange(1, p.n + 1)):
+        raise RuntimeError(f"LIGGGHTS holds {dem.natoms} atoms after inserting {p.n} "
+                           f"(log: {dem.log_path})")
+
+
+def set_initial_motion(dem: Any, particles: ParticleSet) -> None:
+    """Write the initial velocities into LIGGGHTS (in place)."""
+    p = particles
+    for i in range(p.n):
+        if np.any(p.velocities_m_s[i]):
+            dem.set_velocity(i + 1, p.velocities_m_s[i])
 

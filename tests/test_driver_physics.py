@@ -13,6 +13,7 @@ import pytest
 from coupling.driver import CoupledSimulation
 from coupling.output import open_results
 from coupling.scene import scene_from_dict
+from lbm.lattice import C
 from tests.scene_fixtures import SMALL_CHARGED_BOX, with_sections, without_fluid
 
 #: A stiff-enough, dissipative contact: Rayleigh time 26 us (E = 1e7 Pa, d = 0.6 mm).
@@ -85,6 +86,20 @@ def test_dem_only_gravity_goes_to_liggghts(tmp_path):
     np.testing.assert_allclose(vz[:, 0, 2], -9.81 * t, rtol=1e-9, atol=1e-15)
 
 
+def test_gravity_with_a_body_force_both_act(tmp_path):
+    """[body_force] drives a channel flow along the periodic x axis while the particle
+    settles along -z.  (In a box closed along x the same force would only build a
+    pressure gradient, which pushes the particle the other way.)"""
+    d = box_scene(gravity={"acceleration_m_s2": [0.0, 0.0, -9.81]},
+                  body_force={"acceleration_m_s2": [2.0, 0.0, 0.0]}, run={"seconds": 0.01})
+    d["domain"]["periodic"] = [True, False, False]
+    _, summary = run(d, tmp_path)
+    assert {"gravity", "body_force"} <= set(summary.active_parts)
+    (v,) = records(tmp_path, "particles/velocity_m_s")
+    assert v[-1, 0, 2] < -1e-3        # settling
+    assert v[-1, 0, 0] > 1e-5         # carried along x by the driven fluid
+
+
 # ------------------------------------------------------------------------------ inner fluid
 
 
@@ -129,6 +144,39 @@ def test_without_the_correction_a_light_sphere_zig_zags(tmp_path):
     """The contrast of the test above (the mutation it guards against)."""
     v = _released(800.0, "none", tmp_path)
     assert not np.isfinite(v).all() or _roughness(v[:, 0]) > 0.5
+
+
+def test_periodic_box_conserves_momentum_with_the_inner_fluid(tmp_path):
+    """A triply periodic box (no walls, no external force): the particle and the fluid
+    outside it exchange momentum only, ``m_p v + P_fluid - P_int`` is constant to
+    round-off; the sphere crosses the periodic seam."""
+    d = box_scene(run={"seconds": 0.009})
+    d["domain"]["periodic"] = [True, True, True]
+    p = d["particles"][0]
+    p["position_m"] = [2.3e-3, 1.2e-3, 1.2e-3]   # 0.1 mm from the x seam: straddles it
+    p["velocity_m_s"] = [0.05, 0.0, 0.0]
+    scene = scene_from_dict(d)
+    totals = []
+
+    def watch(sim):
+        f = sim.fluid.f.reshape(15, -1)
+        u = sim.units
+        p_fluid = (C.T.astype(float) @ f.sum(axis=1)) * u.rho_kg_m3 * u.dx_m ** 4 / u.dt_s
+        p_int = sim._inner.momentum[0] * u.rho_kg_m3 * u.dx_m ** 4 / u.dt_s
+        mass = float(sim.dem.rmass_by_id()[0])
+        totals.append(mass * sim.dem.velocities_by_id()[0] + p_fluid - p_int)
+
+    with CoupledSimulation(scene, tmp_path, progress=False, stop_when=watch) as sim:
+        summary = sim.run()
+        x = sim.dem.positions_by_id()[0, 0]
+    assert summary.status == "completed"
+    assert x < 1.0e-3                       # crossed the seam at x = 2.4 mm, wrapped
+    totals = np.array(totals)
+    p0 = scene.particles[0].density_kg_m3 * math.pi / 6 * 6e-4 ** 3 * 0.05
+    # exact momentum exchange: the change is round-off of sums over 4096 nodes
+    assert np.abs(totals - totals[0]).max() < 1e-9 * p0
+    with open_results(tmp_path / "results.h5") as f:
+        assert "walls" not in f             # no wall at all
 
 
 # ------------------------------------------------------------------------------ stop_when

@@ -104,6 +104,26 @@ def test_dem_only_gravity_estimate_is_the_free_fall_through_the_box():
         math.sqrt(2 * 9.81 * 2.4e-3), rel=1e-12)
 
 
+# ------------------------------------------------------------------------------ periodic
+
+
+def test_periodic_box_needs_a_cutoff_for_charged_pairs_and_room_for_footprints():
+    d = with_sections(SMALL_CHARGED_BOX, run={"seconds": 1e-3})
+    d["domain"]["periodic"] = [True, True, True]
+    d["particles"].append({"position_m": [0.3e-3] * 3, "diameter_m": 6e-4,
+                           "density_kg_m3": 2650.0, "charge_c": 5e-16, "material": "q"})
+    assert "half the shortest periodic length" in problems(d)["coulomb.cutoff_m"]
+    d["coulomb"] = {"cutoff_m": 1.0e-3}
+    assert scene_from_dict(d).domain.wall_names == ()
+    big = copy.deepcopy(d)
+    big["particles"] = big["particles"][:1]
+    big["particles"][0]["diameter_m"] = 2.3e-3
+    assert "meet its own image" in problems(big)["particles[0].diameter_m"]
+    bad = copy.deepcopy(d)
+    bad["domain"]["periodic"] = [True, "yes", False]
+    assert "domain.periodic" in problems(bad)
+
+
 # ------------------------------------------------------------------------------ stop_when
 
 

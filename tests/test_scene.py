@@ -207,6 +207,8 @@ def fracture_dict() -> dict:
                     "charge_c": 1e-15, "material": "quartz", "seed": 1}
     d["body_force"] = {"acceleration_m_s2": [0.5, 0.0, 0.0]}
     d["lattice"]["dt_s"] = 5e-5   # the smaller particle moves faster: keep Mach < 0.1
+    # charged pairs in x, y periodic: the minimum image needs a cutoff <= half of 2.4 mm
+    d["coulomb"]["cutoff_m"] = 1.0e-3
     return d
 
 

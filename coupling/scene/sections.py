@@ -74,9 +74,14 @@ def section_fields(section: Any) -> list[dataclasses.Field[Any]]:
 
 @dataclass(frozen=True)
 class BoxDomain:
-    """A closed cuboid box with six no-slip walls (half-way bounce-back on the faces).
+    """A cuboid box: each axis bounded by two no-slip walls (half-way bounce-back on the
+    faces, LIGGGHTS plane walls), or periodic (``periodic``).
 
-    The wall names (for wall-force output) are ``xlo, xhi, ylo, yhi, zlo, zhi``.
+    A box periodic on all axes holds a suspension in bulk (no walls at all): the lattice
+    streams across the faces, LIGGGHTS uses ``boundary p``, the IMB footprints wrap and
+    the pair EM forces take the minimum image (which needs ``coulomb.cutoff_m`` at most
+    half the shortest periodic length).  The wall names (for wall-force output) are
+    ``xlo, xhi, ylo, yhi, zlo, zhi``, less those of the periodic axes.
     """
 
     KIND: ClassVar[str] = "box"
@@ -86,12 +91,21 @@ class BoxDomain:
     wall_material: str | None = None
     """Name of the ``[materials.NAME]`` entry of the walls; required when there are
     particles."""
+    periodic: tuple[bool, bool, bool] = field(default=(False, False, False),
+                                              metadata=OMIT_DEFAULT)
+    """Whether x, y, z are periodic ``[px, py, pz]`` (default: walls on every axis)."""
 
     def __post_init__(self) -> None:
         p = _Problems()
         if p.vector("size_m", self.size_m, positive=True):
             _floatify(self, (), ("size_m",))
         p.string("wall_material", self.wall_material, optional=True)
+        flags = self.periodic
+        if (not isinstance(flags, tuple | list) or len(flags) != 3
+                or not all(isinstance(f, bool) for f in flags)):
+            p.add("periodic", f"must be 3 booleans [px, py, pz], got {_show(flags)}")
+        else:
+            _set(self, "periodic", tuple(flags))
         p.raise_if_any()
 
     @property
@@ -100,14 +114,10 @@ class BoxDomain:
         return self.size_m
 
     @property
-    def periodic(self) -> tuple[bool, bool, bool]:
-        """Whether x, y, z are periodic."""
-        return (False, False, False)
-
-    @property
     def wall_names(self) -> tuple[str, ...]:
         """Names of the walls, in the order used for wall-force output."""
-        return ("xlo", "xhi", "ylo", "yhi", "zlo", "zhi")
+        return tuple(name for axis, per in zip("xyz", self.periodic, strict=True)
+                     if not per for name in (f"{axis}lo", f"{axis}hi"))
 
 
 @dataclass(frozen=True)

@@ -350,6 +350,7 @@ def _check_scene(s: Scene, p: _Problems) -> Derived | None:
                   f"{s.run.max_steps}; use a larger time step (tau further from 1/2, a "
                   "coarser dx_m) or a shorter run, or raise run.max_steps")
 
+    _check_periodic(p, s, nodes)
     stop = s.run.stop_when
     if stop is not None:
         if stop.wall is not None and stop.wall not in dom.wall_names:
@@ -377,6 +378,41 @@ def _check_scene(s: Scene, p: _Problems) -> Derived | None:
         dem_substeps=dem_substeps, dem_dt_s=dem_dt, step_dt_s=step_dt,
         em_interval=em_interval, duration_s=duration, n_steps=n_steps,
         particle_speed_estimate_m_s=speed, mach_estimate=mach)
+
+
+def _check_periodic(p: _Problems, s: Scene, nodes: tuple[int, int, int] | None) -> None:
+    """Periodic axes: the pair EM forces take the minimum image, which needs a cutoff of
+    at most half the shortest periodic length (:class:`coupling.em.ElectromagneticForces`),
+    and an IMB footprint, ``ceil(d / dx) + 1`` nodes wide, must not meet its own image
+    (:class:`lbm.imb.IMBCoupling`)."""
+    periodic = s.domain.periodic
+    if not any(periodic):
+        return
+    lengths = [length for length, per in zip(s.domain.extent_m, periodic, strict=True)
+               if per]
+    charges = [pt.charge_c for pt in s.particles]
+    if s.packing is not None:
+        charges.append(s.packing.charge_c)
+    pairs = (s.coulomb.enabled or s.biot_savart.enabled) and (
+        sum(q != 0.0 for q in charges) >= 2
+        or (s.packing is not None and s.packing.charge_c != 0.0))
+    half = 0.5 * min(lengths)
+    cutoff = s.coulomb.cutoff_m
+    if pairs and (cutoff is None or cutoff > half):
+        p.add("coulomb.cutoff_m", f"must be given and <= {half:g} m (half the shortest "
+              "periodic length, for the minimum image of the pair forces), got "
+              f"{'none' if cutoff is None else format(cutoff, 'g')}")
+    if nodes is None or s.lattice is None:
+        return
+    dx = s.lattice.dx_m
+    for i, pt in enumerate(s.particles):
+        width = math.ceil(pt.diameter_m / dx - 1e-9) + 1
+        for axis, n, per in zip("xyz", nodes, periodic, strict=True):
+            if per and width > n:
+                p.add(f"particles[{i}].diameter_m", f"its lattice footprint ({width} nodes) "
+                      f"is wider than the periodic {axis} axis ({n} nodes) and would meet "
+                      "its own image; use a larger domain or a smaller particle")
+                break
 
 
 def _check_inside(p: _Problems, path: str, pos: Vector, radius: float, extent: Vector,
