@@ -28,6 +28,8 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
     ("validate", "imb"): ("coupling.checks.imb",
                           "Zick & Homsy drag table for the IMB coupling (JSON)"),
     ("validate", "em"): ("coupling.checks.em", "electromagnetic point-charge checks (JSON)"),
+    ("validate", "settling"): ("coupling.checks.settling",
+                               "ten Cate et al. (2002) settling sphere through the driver (JSON)"),
     ("bench", "lbm"): ("coupling.checks.bench_lbm",
                        "LBM MLUPS against the memory-bandwidth bound (JSON)"),
     ("bench", "imb"): ("coupling.checks.bench_imb",
