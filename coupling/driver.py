@@ -39,6 +39,7 @@ from coupling.forces import periodic_weight_balance_m_s2
 from coupling.particles import (
     ParticleSet,
     insert_spheres,
+    particle_properties,
     scene_particles,
     set_initial_motion,
 )
@@ -238,6 +239,8 @@ class CoupledSimulation:
         loaded (a packing read from a state file is known only here)."""
         p = self.particles
         speeds = np.sqrt((p.velocities_m_s ** 2).sum(axis=1))
+        if p.omegas_rad_s is not None:  # the fastest surface point, |v| + |omega| r
+            speeds = speeds + 0.5 * p.diameters_m * np.sqrt((p.omegas_rad_s ** 2).sum(axis=1))
         return particle_speed_estimate(self.scene, zip(
             p.diameters_m.tolist(), p.densities_kg_m3.tolist(), p.charges_c.tolist(),
             speeds.tolist(), strict=True))
@@ -622,7 +625,8 @@ class CoupledSimulation:
             else None
         walls = list(self.dem.walls) if self.dem is not None else []
         return H5Writer(path, scene=s, scene_toml=self.scene_toml, n_particles=self.particles.n,
-                        wall_names=walls, field_shape=shape, overwrite=self.overwrite)
+                        wall_names=walls, field_shape=shape, overwrite=self.overwrite,
+                        spin=True, particle_properties=particle_properties(self.particles))
 
     def _record(self, h5: Any, vtk: Any, walls: dict[str, np.ndarray]) -> None:
         s = self.scene
@@ -631,13 +635,17 @@ class CoupledSimulation:
         if walls:
             h5.append_walls(self.step, t, walls)
         if self.particles.n and self.step % s.output.particles_interval == 0:
-            pos, vel, _ = self._dem_state()
+            pos, vel, om = self._dem_state()
             ids = np.arange(1, self.particles.n + 1)
             h5.append_particles(self.step, t, ids, pos, vel, self._hydro_force,
-                                self._em_force)
+                                self._em_force, omega_rad_s=om,
+                                hydro_torque_n_m=self._hydro_torque)
             if vtk is not None:
                 vtk.write_particles(self.step, t, pos, 0.5 * self.particles.diameters_m, ids,
-                                    vel, self._hydro_force + self._em_force)
+                                    vel, self._hydro_force + self._em_force,
+                                    point_data={"omega_rad_s": om,
+                                                "charge_c": self.particles.charges_c,
+                                                "density_kg_m3": self.particles.densities_kg_m3})
         fi = s.output.fields_interval
         if self.fluid is not None and fi and self.step % fi == 0:
             rho_si, u_si = self.fluid_fields_si()
@@ -645,7 +653,7 @@ class CoupledSimulation:
             if vtk is not None:
                 vtk.write_fluid(self.step, t, rho_si, u_si)
         ci = s.output.checkpoint_interval
-        if ci and self.step % ci == 0:
+        if ci and self.step and self.step % ci == 0:
             self._write_checkpoint(self._checkpoint_arrays(), self.step)
         self.timings["output"] += time.perf_counter() - t0
 
@@ -690,6 +698,8 @@ class CoupledSimulation:
             t0 = time.perf_counter()
             self._remember_good()
             self.timings["health"] += time.perf_counter() - t0
+            if resume_from is None and self.step == 0:
+                self._record(h5, vtk, {})  # the initial state, step 0
             while self.step < self.n_steps:
                 t_now = self.step * self.step_dt_s
                 if self.fluid is not None:

@@ -2,8 +2,9 @@
 
 :func:`scene_particles` collects the explicit or packed particles of a scene
 (:class:`ParticleSet`, id order, id = index + 1 in LIGGGHTS); :func:`insert_spheres` and
-:func:`set_initial_motion` put them into a DEM box whose deck is read.
-:class:`coupling.driver.CoupledSimulation` uses them (:class:`ParticleSet` and
+:func:`set_initial_motion` put them into a DEM box whose deck is read;
+:func:`particle_properties` gives the per-particle constants the results file stores.
+:class:`coupling.driver.CoupledSimulation` uses all four (:class:`ParticleSet` and
 :func:`scene_particles` are importable from :mod:`coupling.driver` too).
 """
 
@@ -18,7 +19,8 @@ import numpy as np
 if TYPE_CHECKING:
     from coupling.scene import Scene
 
-__all__ = ["ParticleSet", "insert_spheres", "scene_particles", "set_initial_motion"]
+__all__ = ["ParticleSet", "insert_spheres", "particle_properties", "scene_particles",
+           "set_initial_motion"]
 
 
 @dataclass(frozen=True)
@@ -31,6 +33,8 @@ class ParticleSet:
     densities_kg_m3: np.ndarray
     charges_c: np.ndarray
     material: str | None
+    #: Initial angular velocities [rad/s], (n, 3); None: all zero.
+    omegas_rad_s: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -62,7 +66,8 @@ def scene_particles(scene: Scene, base_dir: Path | None = None,
             diameters_m=np.array([p.diameter_m for p in pts], dtype=float),
             densities_kg_m3=np.array([p.density_kg_m3 for p in pts], dtype=float),
             charges_c=np.array([p.charge_c for p in pts], dtype=float),
-            material=materials[0])
+            material=materials[0],
+            omegas_rad_s=np.array([p.angular_velocity_rad_s for p in pts], dtype=float))
     if scene.packing is not None:
         from coupling.scene.fracture import packed_state_for_scene
 
@@ -116,9 +121,21 @@ def insert_spheres(dem: Any, particles: ParticleSet,
 
 
 def set_initial_motion(dem: Any, particles: ParticleSet) -> None:
-    """Write the initial velocities into LIGGGHTS (in place)."""
+    """Write the initial velocities and angular velocities into LIGGGHTS (in place)."""
     p = particles
     for i in range(p.n):
         if np.any(p.velocities_m_s[i]):
             dem.set_velocity(i + 1, p.velocities_m_s[i])
+    if p.omegas_rad_s is not None and p.omegas_rad_s.any():
+        dem.omega[dem.index_of_id(np.arange(1, p.n + 1))] = p.omegas_rad_s
 
+
+def particle_properties(particles: ParticleSet) -> dict[str, Any]:
+    """Per-particle constants for the results file (id order; the ``particle_properties``
+    of :class:`coupling.output.H5Writer`): radius [m], density [kg/m^3], charge [C] and
+    LIGGGHTS atom type (1: the decks take one particle material), with the material's
+    name for the type."""
+    p = particles
+    return {"radius_m": 0.5 * p.diameters_m, "density_kg_m3": p.densities_kg_m3,
+            "charge_c": p.charges_c, "type": np.ones(p.n, dtype=np.int64),
+            "type_materials": {1: p.material} if p.material is not None else {}}

@@ -48,22 +48,26 @@ def test_coupled_run_writes_results_and_summary(tmp_path):
     # the parts this scene needs, and no others (no B field, no second charge)
     assert set(summary.active_parts) == {"dem", "lbm", "imb", "lorentz_e", "walls"}
     assert summary.timings_s["lbm"] > 0 and summary.timings_s["dem"] > 0
-    # ParaView series: fluid every fields_interval, particles every particles_interval
-    assert len(list((tmp_path / "vtk").glob("fluid_*.vti"))) == 2
-    assert len(list((tmp_path / "vtk").glob("particles_*.vtp"))) == 20
+    # ParaView series: fluid every fields_interval, particles every particles_interval,
+    # both from the initial state (step 0) on
+    assert len(list((tmp_path / "vtk").glob("fluid_*.vti"))) == 3
+    assert len(list((tmp_path / "vtk").glob("particles_*.vtp"))) == 21
     assert (tmp_path / "vtk" / "fluid.pvd").is_file()
     with open_results(tmp_path / "results.h5") as f:
         assert f.attrs["status"] == "completed"
-        assert f["particles/position_m"].shape == (20, 1, 3)
-        assert f["walls/xlo"].shape == (20, 3)
-        assert f["fields/rho"].shape[0] == 2
+        assert f["particles/position_m"].shape == (21, 1, 3)
+        assert f["particles/step"][0] == 0
+        assert f["walls/xlo"].shape == (20, 3)   # a mean over each step: none at step 0
+        assert f["fields/rho"].shape[0] == 3
         hydro = f["particles/hydro_force_n"][:]
         em = f["particles/em_force_n"][:]
         vel = f["particles/velocity_m_s"][:]
     # E(t) = E0 sin(2 pi f t) at the start of each step, exactly q E(t)
     t = np.arange(20) * 1e-4
-    # records are written after step k, holding the EM force used during step k
-    np.testing.assert_allclose(em[:, 0, 0], 1e-16 * 1e9 * np.sin(2 * np.pi * 50.0 * t),
+    # records are written after step k, holding the EM force used during step k (record
+    # 0 is the initial state, before any force)
+    np.testing.assert_array_equal(em[0], 0.0)
+    np.testing.assert_allclose(em[1:, 0, 0], 1e-16 * 1e9 * np.sin(2 * np.pi * 50.0 * t),
                                rtol=1e-12, atol=1e-20)
     # the particle accelerates along +x and the fluid resists it: the drag opposes motion
     assert vel[-1, 0, 0] > 0

@@ -104,19 +104,20 @@ def test_gravity_with_a_body_force_both_act(tmp_path):
 
 
 def _released(rho_p, inner, tmp_path):
-    """A sphere released with a velocity (and gravity unless neutrally buoyant) in the
-    small box on a finer lattice (32^3 nodes, a/dx = 4, tau = 1, where the interior
-    carries most of rho_f V); returns the velocity records."""
+    """A sphere released with a velocity and a spin (and gravity unless neutrally
+    buoyant) in the small box on a finer lattice (32^3 nodes, a/dx = 4, tau = 1, where
+    the interior carries most of rho_f V); returns the velocity and spin records."""
     d = box_scene(run={"seconds": 0.01}, dem={"substeps": 40})  # Rayleigh time 14 us
     d["lattice"] = {"dx_m": 7.5e-5, "tau": 1.0, "inner_fluid": inner}
     p = d["particles"][0]
     p["density_kg_m3"] = rho_p
     p["velocity_m_s"] = [2e-3, 0.0, 0.0]
+    p["angular_velocity_rad_s"] = [0.0, 0.0, 10.0]
     if rho_p != 1000.0:
         d["gravity"] = {"acceleration_m_s2": [0.0, 0.0, -9.81]}
     run(d, tmp_path)
-    (v,) = records(tmp_path, "particles/velocity_m_s")
-    return v[:, 0]
+    v, w = records(tmp_path, "particles/velocity_m_s", "particles/omega_rad_s")
+    return v[:, 0], w[:, 0]
 
 
 def _roughness(series):
@@ -132,17 +133,19 @@ def test_inner_fluid_correction_is_stable_near_and_below_neutral_buoyancy(rho_p,
     sets it (coupling.forces.InnerFluid), so the update stays smooth at rho_p/rho_f =
     1.17, 1.0 and 0.8; without it the particle carries rho_f V of extra inertia that the
     explicit update sees one step late, and rho_p < rho_f zig-zags."""
-    v = _released(rho_p, "measured", tmp_path / "measured")
-    assert np.isfinite(v).all()
+    v, w = _released(rho_p, "measured", tmp_path / "measured")
+    assert np.isfinite(v).all() and np.isfinite(w).all()
     # smooth: measured 1e-3..1e-2 here; an unstable update gives O(1)
     assert _roughness(v[:, 0]) < 0.05
-    # the viscous fluid slows the released sphere
+    assert _roughness(w[:, 2]) < 0.05
+    # the viscous fluid slows the released sphere and its spin
     assert 0.0 < v[-1, 0] < 0.5 * 2e-3
+    assert 0.0 < w[-1, 2] < 0.5 * 10.0
 
 
 def test_without_the_correction_a_light_sphere_zig_zags(tmp_path):
     """The contrast of the test above (the mutation it guards against)."""
-    v = _released(800.0, "none", tmp_path)
+    v, _ = _released(800.0, "none", tmp_path)
     assert not np.isfinite(v).all() or _roughness(v[:, 0]) > 0.5
 
 
@@ -204,5 +207,36 @@ def test_stop_when_gap_to_a_wall(tmp_path):
     (z,) = records(tmp_path, "particles/position_m")
     gap = z[:, 0, 2] - 0.3e-3
     assert gap[-1] < 3e-4 <= gap[-2]        # stopped at the first step below
+
+
+# ------------------------------------------------------------------------------ results file
+
+
+def test_every_dataset_has_units_and_spin_round_trips(tmp_path):
+    d = box_scene(run={"seconds": 9e-4})
+    d["particles"][0]["angular_velocity_rad_s"] = [1.0, -2.0, 30.0]
+    d["particles"][0]["charge_c"] = 1e-15
+    d["fields"] = {"electric": {"amplitude_n_c": [1e3, 0.0, 0.0], "frequency_hz": 50.0}}
+    d["output"] = {"particles_interval": 1, "fields_interval": 5}
+    run(d, tmp_path)
+    seen = []
+    with open_results(tmp_path / "results.h5") as f:
+        def visit(name, obj):
+            if hasattr(obj, "shape"):
+                seen.append(name)
+                assert obj.attrs.get("units"), name
+        f.visititems(visit)
+        np.testing.assert_array_equal(f["particles/omega_rad_s"][0, 0], [1.0, -2.0, 30.0])
+        assert f["particles/step"][0] == 0 and f["fields/step"][0] == 0
+        assert f["particles/radius_m"][:].tolist() == [3e-4]
+        assert f["particles/density_kg_m3"][:].tolist() == [2650.0]
+        assert f["particles/charge_c"][:].tolist() == [1e-15]
+        assert f["particles/type"][:].tolist() == [1]
+        assert f["walls/zlo"].attrs["units"] == "N"
+        assert f["particles/hydro_torque_n_m"].attrs["units"] == "N m"
+        # the fluid resists the spin
+        assert f["particles/hydro_torque_n_m"][-1, 0, 2] < 0.0
+    assert {"particles/omega_rad_s", "particles/hydro_torque_n_m", "walls/xlo",
+            "fields/u", "particles/radius_m"} <= set(seen)
 
 

@@ -52,6 +52,23 @@ def test_bundled_scenes_write_no_new_key():
         assert not new_keys & set(keys(bundled_scene(name).to_dict())), name
 
 
+def test_new_keys_round_trip_when_given():
+    d = settling_box(run={"seconds": 0.01, "stop_when": {"wall": "zlo", "gap_below_m": 1e-4,
+                                                         "after_s": 0.001}})
+    d["lattice"]["inner_fluid"] = "none"
+    d["domain"]["periodic"] = [True, True, False]
+    d["particles"][0]["angular_velocity_rad_s"] = [0.0, 0.0, 50.0]
+    scene = scene_from_dict(d)
+    out = scene.to_dict()
+    assert out["gravity"] == {"acceleration_m_s2": [0.0, 0.0, -9.81]}
+    assert out["lattice"]["inner_fluid"] == "none"
+    assert out["domain"]["periodic"] == [True, True, False]
+    assert out["particles"][0]["angular_velocity_rad_s"] == [0.0, 0.0, 50.0]
+    assert out["run"]["stop_when"] == {"wall": "zlo", "gap_below_m": 1e-4, "after_s": 0.001}
+    assert scene_from_dict(out) == scene
+    assert scene.domain.wall_names == ("zlo", "zhi")
+
+
 # ------------------------------------------------------------------------------ gravity
 
 
@@ -142,3 +159,14 @@ def test_stop_when_checks():
     assert ok.run.stop_when.speed_below_m_s == 1e-3
 
 
+# ------------------------------------------------------------------------------ spin, inner fluid
+
+
+def test_initial_spin_enters_the_preflight_and_inner_fluid_is_checked():
+    d = settling_box()
+    d["particles"][0]["angular_velocity_rad_s"] = [0.0, 0.0, 400.0]
+    scene = scene_from_dict(d)
+    # |omega| a = 400 * 3e-4 = 0.12 m/s, above the settling speed
+    assert scene.derived.particle_speed_estimate_m_s == pytest.approx(0.12, rel=1e-12)
+    d["lattice"]["inner_fluid"] = "sphere"
+    assert "lattice.inner_fluid" in problems(d)

@@ -11,6 +11,11 @@ Layout (``n`` records, ``P`` particles, fields on the lattice of :mod:`lbm`, arr
     /particles/id          (n, P)        int64
     /particles/position_m  (n, P, 3)     float64 [m]
     /particles/velocity_m_s, hydro_force_n, em_force_n   (n, P, 3)  [m/s], [N], [N]
+    /particles/omega_rad_s, hydro_torque_n_m  (n, P, 3)  [rad/s], [N m]   (``spin``)
+    /particles/radius_m, density_kg_m3, charge_c, type   (P,)  [m], [kg m^-3], [C], [1]
+                           (``particle_properties``: per particle, in id order, not
+                           per record; ``type`` is the LIGGGHTS atom type, the group
+                           attribute ``type_materials`` maps it to the material name)
     /walls/step, /walls/time_s           (n,)
     /walls/<name>          (n, 3)        float64 force on that wall [N] (one per name)
     /fields/step, /fields/time_s         (n,)
@@ -18,7 +23,8 @@ Layout (``n`` records, ``P`` particles, fields on the lattice of :mod:`lbm`, arr
                                                  see the ``units`` attribute)
     /fields/u              (n, 3, nz, ny, nx)   fluid velocity [m/s] (or lattice units)
 
-Every dataset is chunked and resizable along its first axis.  The file is opened in
+Every dataset carries a ``units`` attribute (:data:`UNITS`; ``"1"`` for counts and
+ids).  The per-record datasets are chunked and resizable along their first axis.  The file is opened in
 HDF5 single-writer/multiple-reader (SWMR) mode once its layout is made, so readers may
 open it (``h5py.File(path, "r", swmr=True)``) while a run writes, and a run that is
 killed leaves the file readable with every record up to the last flush.  The ``status``
@@ -48,12 +54,28 @@ from typing import Any, Self
 import numpy as np
 
 from coupling.output.arrays import numeric_array
-from lbm.arguments import choice, integer, real
+from lbm.arguments import boolean, choice, integer, real
 
 #: Version of the layout above (and of the checkpoint header); bump on incompatible changes.
 FORMAT_VERSION = 1
 
 _RESERVED_WALL_NAMES = ("step", "time_s")
+#: The ``units`` attribute of each dataset (walls: every ``/walls/<name>`` is a force).
+UNITS: dict[str, str] = {
+    "step": "1", "time_s": "s", "id": "1", "position_m": "m", "velocity_m_s": "m/s",
+    "hydro_force_n": "N", "em_force_n": "N", "omega_rad_s": "rad/s",
+    "hydro_torque_n_m": "N m", "radius_m": "m", "density_kg_m3": "kg/m^3",
+    "charge_c": "C", "type": "1", "wall": "N",
+}
+#: Units of the field snapshots for ``field_units = "si"`` and ``"lattice"``.
+FIELD_UNITS: dict[str, dict[str, str]] = {
+    "si": {"rho": "kg/m^3", "u": "m/s"},
+    "lattice": {"rho": "lattice density (reference density 1)", "u": "dx/dt (lattice)"},
+}
+#: The per-particle (not per-record) datasets of ``particle_properties``.
+PARTICLE_PROPERTIES: tuple[str, ...] = ("radius_m", "density_kg_m3", "charge_c", "type")
+#: The per-record particle datasets of ``spin = True``.
+SPIN_DATASETS: tuple[str, ...] = ("omega_rad_s", "hydro_torque_n_m")
 _CHUNK_TARGET_BYTES = 1 << 20  # ~1 MiB per chunk: good h5py throughput, small partial loss
 
 
@@ -93,6 +115,12 @@ def _liggghts_version() -> str:
                 return res.stdout.strip()
     return "3.8 (package version not found)"
 
+def _units(dataset: Any, units: str) -> Any:
+    """Set the ``units`` attribute of an h5py dataset; returns it."""
+    dataset.attrs["units"] = units
+    return dataset
+
+
 def _rows_per_chunk(row_bytes: int, cap: int = 4096) -> int:
     return int(max(1, min(cap, _CHUNK_TARGET_BYTES // max(row_bytes, 1))))
 
@@ -124,7 +152,15 @@ class H5Writer:
         ``"float64"``.
     field_units
         Stored in the ``units`` attribute of ``/fields``: ``"si"`` (default) or
-        ``"lattice"``.
+        ``"lattice"`` (and the datasets' ``units`` follow, :data:`FIELD_UNITS`).
+    spin
+        Also record each particle's angular velocity and hydrodynamic torque
+        (``omega_rad_s``, ``hydro_torque_n_m``; then :meth:`append_particles` needs
+        them).
+    particle_properties
+        Per-particle constants, ``{name: (P,) array}`` for every name of
+        :data:`PARTICLE_PROPERTIES`, and optionally ``"type_materials"``, a
+        ``{type: material name}`` mapping; written once.
     flush_interval_s
         Wall-clock seconds between automatic flushes (0: flush after every append).
         Field snapshots are always flushed at once.
@@ -144,7 +180,8 @@ class H5Writer:
                  wall_names: Sequence[str] = (), field_shape: Sequence[int] | None = None,
                  field_dtype: str = "float32", field_units: str = "si",
                  flush_interval_s: float = 1.0, overwrite: bool = False,
-                 versions: Mapping[str, str] | None = None,
+                 versions: Mapping[str, str] | None = None, spin: bool = False,
+                 particle_properties: Mapping[str, Any] | None = None,
                  _extra_attrs: Mapping[str, Any] | None = None) -> None:
         import h5py
 
@@ -168,6 +205,8 @@ class H5Writer:
             self.field_shape: tuple[int, int, int] | None = (shape[0], shape[1], shape[2])
         else:
             self.field_shape = None
+        self.spin = boolean("spin", spin)
+        props = self._check_properties(particle_properties)
         choice("field_dtype", field_dtype, ("float32", "float64"))
         choice("field_units", field_units, ("si", "lattice"))
         self.flush_interval_s = real("flush_interval_s", flush_interval_s, ge=0)
@@ -207,17 +246,21 @@ class H5Writer:
             p = self.n_particles
             rows = _rows_per_chunk(p * 3 * 8)
             self._series(g, rows)
-            g.create_dataset("id", shape=(0, p), maxshape=(None, p), dtype="i8",
-                             chunks=(rows, p))
-            for name in ("position_m", "velocity_m_s", "hydro_force_n", "em_force_n"):
-                g.create_dataset(name, shape=(0, p, 3), maxshape=(None, p, 3), dtype="f8",
-                                 chunks=(rows, p, 3))
+            _units(g.create_dataset("id", shape=(0, p), maxshape=(None, p), dtype="i8",
+                                    chunks=(rows, p)), UNITS["id"])
+            for name in self._vector_names():
+                _units(g.create_dataset(name, shape=(0, p, 3), maxshape=(None, p, 3),
+                                        dtype="f8", chunks=(rows, p, 3)), UNITS[name])
+            if props is not None:
+                for name in PARTICLE_PROPERTIES:
+                    _units(g.create_dataset(name, data=props[name]), UNITS[name])
+                g.attrs["type_materials"] = json.dumps(props["type_materials"])
         if self.wall_names:
             g = f.create_group("walls")
             self._series(g, 4096)
             for name in self.wall_names:
-                g.create_dataset(name, shape=(0, 3), maxshape=(None, 3), dtype="f8",
-                                 chunks=(4096, 3))
+                _units(g.create_dataset(name, shape=(0, 3), maxshape=(None, 3), dtype="f8",
+                                        chunks=(4096, 3)), UNITS["wall"])
             g.attrs["names"] = json.dumps(list(self.wall_names))
         if self.field_shape is not None:
             g = f.create_group("fields")
@@ -225,10 +268,13 @@ class H5Writer:
             self._series(g, 64)
             nz, ny, nx = self.field_shape
             cz = max(1, min(nz, _CHUNK_TARGET_BYTES * 4 // max(ny * nx * 8, 1)))
-            g.create_dataset("rho", shape=(0, nz, ny, nx), maxshape=(None, nz, ny, nx),
-                             dtype=field_dtype, chunks=(1, cz, ny, nx))
-            g.create_dataset("u", shape=(0, 3, nz, ny, nx), maxshape=(None, 3, nz, ny, nx),
-                             dtype=field_dtype, chunks=(1, 1, cz, ny, nx))
+            units = FIELD_UNITS[field_units]
+            _units(g.create_dataset("rho", shape=(0, nz, ny, nx),
+                                    maxshape=(None, nz, ny, nx), dtype=field_dtype,
+                                    chunks=(1, cz, ny, nx)), units["rho"])
+            _units(g.create_dataset("u", shape=(0, 3, nz, ny, nx),
+                                    maxshape=(None, 3, nz, ny, nx), dtype=field_dtype,
+                                    chunks=(1, 1, cz, ny, nx)), units["u"])
         f.swmr_mode = True
         self._file.flush()
         self._last_flush = time.monotonic()
@@ -265,7 +311,14 @@ class H5Writer:
                 raise ValueError(f"{src} is not an emlbdem results file")
             layout: dict[str, Any] = {"n_particles": 0, "wall_names": (), "field_shape": None}
             if "particles" in old:
-                layout["n_particles"] = int(old["particles/id"].shape[1])
+                group = old["particles"]
+                layout["n_particles"] = int(group["id"].shape[1])
+                layout["spin"] = all(name in group for name in SPIN_DATASETS)
+                if all(name in group for name in PARTICLE_PROPERTIES):
+                    layout["particle_properties"] = {
+                        **{name: group[name][:] for name in PARTICLE_PROPERTIES},
+                        "type_materials": json.loads(group.attrs.get("type_materials",
+                                                                     "{}"))}
             if "walls" in old:
                 layout["wall_names"] = tuple(json.loads(old["walls"].attrs["names"]))
             if "fields" in old:
@@ -287,6 +340,8 @@ class H5Writer:
                     n = int(np.searchsorted(steps, step_i, side="right"))
                     group = writer._file[kind]
                     for name, ds in old[kind].items():
+                        if kind == "particles" and name in PARTICLE_PROPERTIES:
+                            continue  # per particle, written by the constructor
                         group[name].resize((n, *ds.shape[1:]))
                         for row in range(n):   # row by row: snapshots may be large
                             group[name][row] = ds[row]
@@ -304,8 +359,38 @@ class H5Writer:
 
     @staticmethod
     def _series(group: Any, rows: int) -> None:
-        group.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8", chunks=(rows,))
-        group.create_dataset("time_s", shape=(0,), maxshape=(None,), dtype="f8", chunks=(rows,))
+        _units(group.create_dataset("step", shape=(0,), maxshape=(None,), dtype="i8",
+                                    chunks=(rows,)), UNITS["step"])
+        _units(group.create_dataset("time_s", shape=(0,), maxshape=(None,), dtype="f8",
+                                    chunks=(rows,)), UNITS["time_s"])
+
+    def _vector_names(self) -> tuple[str, ...]:
+        """The (n, P, 3) per-record particle datasets of this writer."""
+        base = ("position_m", "velocity_m_s", "hydro_force_n", "em_force_n")
+        return base + SPIN_DATASETS if self.spin else base
+
+    def _check_properties(self, props: Mapping[str, Any] | None
+                          ) -> dict[str, Any] | None:
+        """``particle_properties`` as arrays of shape (P,) (see the class docstring)."""
+        if props is None:
+            return None
+        if not isinstance(props, Mapping):
+            raise TypeError(f"particle_properties must be a mapping, got "
+                            f"{type(props).__name__}")
+        missing = [name for name in PARTICLE_PROPERTIES if name not in props]
+        if missing:
+            raise ValueError(f"particle_properties: missing {missing} (needs "
+                             f"{list(PARTICLE_PROPERTIES)})")
+        p = self.n_particles
+        out: dict[str, Any] = {
+            name: numeric_array(f"particle_properties[{name!r}]", props[name], (p,),
+                                np.int64 if name == "type" else np.float64)
+            for name in PARTICLE_PROPERTIES}
+        types = props.get("type_materials", {})
+        if not isinstance(types, Mapping):
+            raise TypeError("particle_properties['type_materials'] must map type -> name")
+        out["type_materials"] = {str(k): str(v) for k, v in types.items()}
+        return out
 
     # -- appending
     def _open_check(self) -> None:
@@ -356,7 +441,8 @@ class H5Writer:
         group["time_s"][row] = t
 
     def append_particles(self, step: int, time_s: float, ids: Any, position_m: Any,
-                         velocity_m_s: Any, hydro_force_n: Any, em_force_n: Any) -> None:
+                         velocity_m_s: Any, hydro_force_n: Any, em_force_n: Any, *,
+                         omega_rad_s: Any = None, hydro_torque_n_m: Any = None) -> None:
         """Append one particle record.
 
         Parameters
@@ -368,15 +454,26 @@ class H5Writer:
         position_m, velocity_m_s, hydro_force_n, em_force_n
             Shape ``(P, 3)``: centre [m], velocity [m/s], hydrodynamic force (Eq. 20)
             [N] and electromagnetic force (Eqs. 22-24) [N].
+        omega_rad_s, hydro_torque_n_m
+            Shape ``(P, 3)``: angular velocity [rad/s] and hydrodynamic torque (Eq. 21)
+            [N m]; required with ``spin = True``, not allowed without.
         """
         if not self.n_particles:
             raise ValueError("this writer records no particles (n_particles = 0)")
+        spin = {"omega_rad_s": omega_rad_s, "hydro_torque_n_m": hydro_torque_n_m}
+        for name, value in spin.items():
+            if self.spin and value is None:
+                raise ValueError(f"{name} is required: this writer records spin")
+            if not self.spin and value is not None:
+                raise ValueError(f"{name} given, but this writer records no spin "
+                                 "(H5Writer(..., spin=True))")
         _, step_i, t = self._next_row("particles", step, time_s)
         p = self.n_particles
         arrays = {"id": numeric_array("ids", ids, (p,), np.int64)}
-        for name, value in (("position_m", position_m), ("velocity_m_s", velocity_m_s),
-                            ("hydro_force_n", hydro_force_n), ("em_force_n", em_force_n)):
-            arrays[name] = numeric_array(name, value, (p, 3))
+        values = {"position_m": position_m, "velocity_m_s": velocity_m_s,
+                  "hydro_force_n": hydro_force_n, "em_force_n": em_force_n, **spin}
+        for name in self._vector_names():
+            arrays[name] = numeric_array(name, values[name], (p, 3))
         self._buffer("particles", step_i, t, arrays)
         self._done("particles", step_i)
 

@@ -437,6 +437,14 @@ class Particle:
     """Electric charge q [C] (Eq. 22)."""
     velocity_m_s: Vector = (0.0, 0.0, 0.0)
     """Initial velocity [m s^-1]."""
+    angular_velocity_rad_s: Vector = field(default=(0.0, 0.0, 0.0), metadata=OMIT_DEFAULT)
+    """Initial angular velocity [rad s^-1]."""
+
+    @property
+    def surface_speed_m_s(self) -> float:
+        """Largest initial speed of a point of the sphere, ``|v| + |omega| d / 2`` [m/s]."""
+        return (math.hypot(*self.velocity_m_s)
+                + 0.5 * self.diameter_m * math.hypot(*self.angular_velocity_rad_s))
 
     def __post_init__(self) -> None:
         p = _Problems()
@@ -448,6 +456,8 @@ class Particle:
         p.number("charge_c", self.charge_c)
         if p.vector("velocity_m_s", self.velocity_m_s):
             _floatify(self, (), ("velocity_m_s",))
+        if p.vector("angular_velocity_rad_s", self.angular_velocity_rad_s):
+            _floatify(self, (), ("angular_velocity_rad_s",))
         p.raise_if_any()
         _floatify(self, ("diameter_m", "density_kg_m3", "charge_c"))
 

@@ -520,7 +520,7 @@ def _speed_estimate(s: Scene) -> float:
     """:func:`particle_speed_estimate` of the particles the scene file itself describes
     (``[[particles]]`` and a ``[packing]`` with ``diameter_m``; a packing read from
     ``state_path`` is not known before the driver loads it)."""
-    bodies = [(pt.diameter_m, pt.density_kg_m3, pt.charge_c, math.hypot(*pt.velocity_m_s))
+    bodies = [(pt.diameter_m, pt.density_kg_m3, pt.charge_c, pt.surface_speed_m_s)
               for pt in s.particles]
     if s.packing is not None and s.packing.diameter_m is not None:
         bodies.append((s.packing.diameter_m, s.packing.density_kg_m3, s.packing.charge_c, 0.0))
