@@ -67,21 +67,24 @@ PAIR_METHODS = ("auto", "direct", "cells")
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class UniformField:
-    """A spatially uniform field ``amplitude * sin(2 pi frequency_hz t + phase_rad)``.
+    """A spatially uniform field ``amplitude * sin(2 pi frequency_hz t + phase_rad)``, or
+    the constant ``amplitude`` when ``frequency_hz = 0``.
 
-    Used for both the electric field E [N/C = V/m] and the magnetic field B [T] of Eq. 22.
-    A static field is ``frequency_hz = 0`` with ``phase_rad = pi/2`` (see :meth:`static`).
+    Used for both the electric field E [N/C = V/m] and the magnetic field B [T] of Eq. 22,
+    with the defaults of the scene's ``[fields.*]`` sections: ``frequency_hz = 0`` (a
+    static field, :meth:`static`) and ``phase_rad = 0``.
 
     Parameters
     ----------
     amplitude : three finite floats, the (x, y, z) amplitude [V/m or T].
-    frequency_hz : oscillation frequency [Hz], finite and >= 0.
-    phase_rad : phase [rad], finite.
+    frequency_hz : oscillation frequency [Hz], finite and >= 0; 0: the constant field
+        ``amplitude`` (the phase then plays no part).
+    phase_rad : phase [rad] at t = 0, finite.
     """
 
     amplitude: tuple[float, float, float]
     frequency_hz: float = 0.0
-    phase_rad: float = 0.5 * math.pi
+    phase_rad: float = 0.0
 
     def __post_init__(self) -> None:
         amp = self.amplitude
@@ -107,17 +110,17 @@ class UniformField:
     @classmethod
     def static(cls, amplitude: Sequence[float]) -> UniformField:
         """A constant field equal to ``amplitude`` at all times."""
-        return cls(tuple(amplitude), 0.0, 0.5 * math.pi)  # type: ignore[arg-type]
+        return cls(tuple(amplitude), 0.0, 0.0)  # type: ignore[arg-type]
 
     @property
     def is_zero(self) -> bool:
-        """True when the field vanishes at all times (zero amplitude, or static with sin 0)."""
-        if all(c == 0.0 for c in self.amplitude):
-            return True
-        return self.frequency_hz == 0.0 and math.sin(self.phase_rad) == 0.0
+        """True when the field vanishes at all times (zero amplitude)."""
+        return all(c == 0.0 for c in self.amplitude)
 
     def value(self, t_s: float) -> np.ndarray:
         """Field vector at time ``t_s`` [s], shape (3,)."""
+        if self.frequency_hz == 0.0:
+            return np.asarray(self.amplitude)
         return np.asarray(self.amplitude) * math.sin(
             2.0 * math.pi * self.frequency_hz * float(t_s) + self.phase_rad)
 

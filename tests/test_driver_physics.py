@@ -240,3 +240,24 @@ def test_every_dataset_has_units_and_spin_round_trips(tmp_path):
             "fields/u", "particles/radius_m"} <= set(seen)
 
 
+# ------------------------------------------------------------------------------ static fields
+
+
+@pytest.mark.parametrize("with_b", [False, True])
+def test_static_fields_give_q_e_and_q_e_plus_v_cross_b(with_b, tmp_path):
+    """DEM-only, one charge in a static E (and a static B): the recorded EM force of
+    step k is q (E + v x B) with v at the start of that step (the record before)."""
+    q, e, b = 1e-9, np.array([2e3, -1e3, 5e2]), np.array([0.0, 0.3, 0.4])
+    d = without_fluid(box_scene(run={"seconds": 4.5e-4}))
+    d["particles"][0]["charge_c"] = q
+    d["particles"][0]["velocity_m_s"] = [1e-3, 2e-3, 0.0]
+    d["fields"] = {"electric": {"amplitude_n_c": e.tolist()}}
+    if with_b:
+        d["fields"]["magnetic"] = {"amplitude_t": b.tolist()}
+    d["output"] = {"particles_interval": 1}
+    run(d, tmp_path)
+    v, force = records(tmp_path, "particles/velocity_m_s", "particles/em_force_n")
+    expected = q * (e + np.cross(v[:-1, 0], b if with_b else np.zeros(3)))
+    np.testing.assert_allclose(force[1:, 0], expected, rtol=1e-12, atol=0)
+
+

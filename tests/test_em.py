@@ -61,7 +61,10 @@ def test_uniform_field_value_and_static():
     np.testing.assert_array_equal(s.value(123.0), [0.0, 0.0, 2.5])
     assert not f.is_zero and not s.is_zero
     assert UniformField((0.0, 0.0, 0.0), 10.0, 1.0).is_zero
-    assert UniformField((1.0, 0.0, 0.0), 0.0, 0.0).is_zero  # static with sin(0) = 0
+    # a static field is its amplitude whatever the phase (not amplitude sin(phase))
+    static = UniformField((1.0, 0.0, 0.0), 0.0, 0.0)
+    assert not static.is_zero
+    np.testing.assert_array_equal(static.value(0.0), [1.0, 0.0, 0.0])
     with pytest.raises(dataclasses.FrozenInstanceError):
         f.frequency_hz = 2.0  # type: ignore[misc]
 

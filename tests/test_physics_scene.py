@@ -6,8 +6,10 @@ from __future__ import annotations
 import copy
 import math
 
+import numpy as np
 import pytest
 
+from coupling.em import UniformField
 from coupling.scene import SceneError, bundled_scene, bundled_scene_names, scene_from_dict
 from lbm import analytic
 from tests.scene_fixtures import SMALL_CHARGED_BOX, with_sections, without_fluid
@@ -119,6 +121,53 @@ def test_dem_only_gravity_estimate_is_the_free_fall_through_the_box():
     scene = scene_from_dict(d)
     assert scene.derived.particle_speed_estimate_m_s == pytest.approx(
         math.sqrt(2 * 9.81 * 2.4e-3), rel=1e-12)
+
+
+# ------------------------------------------------------------------------------ fields
+
+
+def test_static_field_is_its_amplitude_and_defaults_agree():
+    field = UniformField((1.0, -2.0, 3.0))
+    np.testing.assert_array_equal(field.value(0.0), [1.0, -2.0, 3.0])
+    np.testing.assert_array_equal(field.value(12.3), [1.0, -2.0, 3.0])
+    assert UniformField.static((1.0, -2.0, 3.0)) == field
+    d = with_sections(SMALL_CHARGED_BOX, fields={"electric": {"amplitude_n_c": [1e3, 0, 0]}},
+                      run={"seconds": 1e-3})
+    scene = scene_from_dict(d)
+    e = scene.electric
+    assert (e.frequency_hz, e.phase_rad) == (UniformField((0, 0, 0)).frequency_hz,
+                                             UniformField((0, 0, 0)).phase_rad)
+
+
+def test_zero_or_phase_shifted_static_field_is_refused():
+    d = with_sections(SMALL_CHARGED_BOX, fields={"electric": {"amplitude_n_c": [0, 0, 0],
+                                                              "frequency_hz": 50.0}})
+    assert "zero at all times" in problems(d)["fields.electric.amplitude_n_c"]
+    d = with_sections(SMALL_CHARGED_BOX, fields={"magnetic": {"amplitude_t": [0.0, 0.0, 0.0]}},
+                      run={"seconds": 1e-3})
+    assert "fields.magnetic.amplitude_t" in problems(d)
+    d = with_sections(SMALL_CHARGED_BOX, fields={"electric": {"amplitude_n_c": [1e3, 0, 0],
+                                                              "phase_rad": 1.0}},
+                      run={"seconds": 1e-3})
+    assert "must be 0 with frequency_hz = 0" in problems(d)["fields.electric.phase_rad"]
+
+
+def test_static_exb_preflight_accounts_for_b():
+    """q E across a static B: the steady speed of Z U = q (E + U x B) with Z = 6 pi mu a
+    is q E / sqrt(Z^2 + (q B)^2), not the Stokes speed q E / Z."""
+    q, e0, b0 = 1e-6, 5e-3, 60.0   # q B = 11 x 6 pi mu a
+    d = with_sections(SMALL_CHARGED_BOX,
+                      fields={"electric": {"amplitude_n_c": [e0, 0.0, 0.0]},
+                              "magnetic": {"amplitude_t": [0.0, 0.0, b0]}},
+                      run={"seconds": 1e-3})
+    d["particles"][0]["charge_c"] = q
+    scene = scene_from_dict(d)
+    a = 0.5 * scene.particles[0].diameter_m
+    z = 6 * math.pi * scene.fluid.viscosity_pa_s * a
+    expected = q * e0 / math.hypot(z, q * b0)
+    # one linear solve against the closed form: round-off
+    assert scene.derived.particle_speed_estimate_m_s == pytest.approx(expected, rel=1e-12)
+    assert expected < 0.1 * q * e0 / z   # the Stokes speed would be > 10x too high here
 
 
 # ------------------------------------------------------------------------------ periodic

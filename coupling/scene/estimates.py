@@ -14,6 +14,8 @@ import math
 from collections.abc import Iterable
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from lbm import analytic
 
 if TYPE_CHECKING:
@@ -86,8 +88,9 @@ def particle_speed_estimate(s: Scene, bodies: Iterable[tuple[float, float, float
     """Largest estimated particle speed [m/s] under the applied fields and gravity.
 
     ``bodies`` are ``(diameter_m, density_kg_m3, charge_c, initial_speed_m_s)`` tuples.
-    Each body's estimate is the speed of the electric forcing plus the settling speed
-    under ``[gravity]`` (the two add at most), or its initial speed if larger.
+    Each body's estimate is the speed of the electric (and magnetic) forcing plus the
+    settling speed under ``[gravity]`` (the two add at most), or its initial speed if
+    larger.
 
     Electric forcing with a fluid: the periodic steady state of a free sphere driven by
     q E0 sin(w t), the velocity amplitude of
@@ -97,7 +100,13 @@ def particle_speed_estimate(s: Scene, bodies: Iterable[tuple[float, float, float
     largest speed of free acceleration from rest, 2 q E0 / (m w) after half a period
     (infinite for a static field).  The start-up transient can exceed the steady
     amplitude (up to about twice, inertia-dominated), which the run-time Mach guard
-    catches.
+    catches.  A static magnetic field B turns the velocity: with a fluid the amplitude
+    is that of the linear balance ``Z U = q (E + U x B)`` (:func:`_lorentz_amplitude`;
+    for steady forcing, ``Z = 6 pi mu a``, and E across B it is
+    ``q E / sqrt(Z^2 + (q B)^2)``); without
+    a fluid a static E across a static B gives the cycloid's largest speed 2 |E x B| / B^2
+    (infinite with a component of E along B).  An oscillating B does no work and is left
+    out (the estimate without it).
 
     Settling with a fluid: :func:`lbm.analytic.settling_terminal_speed` (Stokes drag with
     the Schiller-Naumann correction) of the buoyant weight; without a fluid the speed of
@@ -108,6 +117,9 @@ def particle_speed_estimate(s: Scene, bodies: Iterable[tuple[float, float, float
     omega = 2.0 * math.pi * freq
     rho_f = s.fluid.density_kg_m3 if s.fluid.enabled else None
     mu = s.fluid.viscosity_pa_s if s.fluid.enabled else None
+    b_static = None
+    if s.magnetic is not None and s.magnetic.frequency_hz == 0.0 and any(s.magnetic.amplitude_t):
+        b_static = s.magnetic.amplitude_t
     g = math.hypot(*s.gravity.acceleration_m_s2) if s.gravity is not None else 0.0
     best = 0.0
     for diameter, rho_p, q, v0 in bodies:
@@ -115,6 +127,8 @@ def particle_speed_estimate(s: Scene, bodies: Iterable[tuple[float, float, float
         f0 = abs(q) * e0
         if f0 == 0.0:
             u = 0.0
+        elif b_static is not None:
+            u = _magnetized_speed(s, q, a, rho_p, omega)
         elif rho_f is None or mu is None:
             m_p = 4.0 / 3.0 * math.pi * a ** 3 * rho_p
             u = f0 / (m_p * omega) * 2.0 if omega > 0 else math.inf
@@ -140,3 +154,39 @@ def _settling_speed(s: Scene, diameter_m: float, rho_p: float, g: float) -> floa
     fall = sum(abs(gi) / g * length for gi, length in zip(accel, s.domain.extent_m,
                                                           strict=True))
     return math.sqrt(2.0 * g * fall)
+
+
+def _magnetized_speed(s: Scene, q: float, radius_m: float, rho_p: float,
+                      omega: float) -> float:
+    """Speed [m/s] of a charge q under the scene's electric field and static magnetic
+    field (see :func:`particle_speed_estimate`)."""
+    e = np.asarray(s.electric.amplitude_n_c if s.electric is not None else (0.0,) * 3)
+    b = np.asarray(s.magnetic.amplitude_t if s.magnetic is not None else (0.0,) * 3)
+    if s.fluid.enabled and s.fluid.density_kg_m3 is not None \
+            and s.fluid.viscosity_pa_s is not None:
+        mu = s.fluid.viscosity_pa_s
+        if omega == 0.0:
+            z = complex(6.0 * math.pi * mu * radius_m)
+        else:
+            r = analytic.oscillating_sphere_response(1.0, omega, radius_m, rho_p,
+                                                     s.fluid.density_kg_m3, mu)
+            z = complex(r.resistance_kg_s, -omega * r.effective_mass_kg)
+        return _lorentz_amplitude(q, e, b, z)
+    if omega > 0.0:
+        m_p = 4.0 / 3.0 * math.pi * radius_m ** 3 * rho_p
+        return 2.0 * abs(q) * float(np.linalg.norm(e)) / (m_p * omega)
+    b2 = float(b @ b)
+    if abs(float(e @ b)) > 1e-12 * float(np.linalg.norm(e)) * math.sqrt(b2):
+        return math.inf
+    return 2.0 * float(np.linalg.norm(np.cross(e, b))) / b2
+
+
+def _lorentz_amplitude(q: float, e: np.ndarray, b: np.ndarray, z: complex) -> float:
+    """Speed amplitude [m/s] ``|U|`` of the linear balance ``Z U = q (E + U x B)`` of a
+    sphere of mechanical impedance ``Z`` [kg/s] (``6 pi mu a`` for steady forcing,
+    ``R - i w M`` for forcing at ``w``), charge ``q`` [C], field amplitude ``E`` [N/C]
+    and static ``B`` [T]."""
+    bx, by, bz = (float(v) for v in b)
+    cross = np.array([[0.0, bz, -by], [-bz, 0.0, bx], [by, -bx, 0.0]])  # U x B = cross U
+    u = np.linalg.solve(z * np.eye(3) - q * cross, q * e.astype(complex))
+    return float(np.sqrt((np.abs(u) ** 2).sum()))

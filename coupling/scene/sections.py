@@ -545,31 +545,41 @@ class Dem:
 
 @dataclass(frozen=True)
 class _UniformField:
-    """A uniform applied field ``amplitude sin(2 pi f t + phase)`` (Eq. 22).
+    """A uniform applied field ``amplitude sin(2 pi f t + phase)``, or the constant
+    ``amplitude`` for ``f = 0`` (Eq. 22; :class:`coupling.em.UniformField`).
 
     A subclass adds the amplitude vector, the field :attr:`AMPLITUDE` names; it comes
-    first (see :func:`section_fields`), frequency and phase are keyword-only.
+    first (see :func:`section_fields`), frequency and phase are keyword-only.  A field
+    that is zero at all times (a zero amplitude) is refused: remove the section instead.
     """
 
     AMPLITUDE: ClassVar[str]
     frequency_hz: float = field(default=0.0, kw_only=True)
-    """Frequency f [Hz], >= 0 (0: static field amplitude sin(phase))."""
+    """Frequency f [Hz], >= 0; 0: the static field ``amplitude``."""
     phase_rad: float = field(default=0.0, kw_only=True)
-    """Phase [rad] at t = 0."""
+    """Phase [rad] at t = 0; must be 0 for a static field (where it plays no part)."""
 
     def __post_init__(self) -> None:
         p = _Problems()
-        if p.vector(self.AMPLITUDE, getattr(self, self.AMPLITUDE)):
-            _floatify(self, (), (self.AMPLITUDE,))
-        p.number("frequency_hz", self.frequency_hz, ge=0.0)
-        p.number("phase_rad", self.phase_rad)
+        name = self.AMPLITUDE
+        if p.vector(name, getattr(self, name)):
+            _floatify(self, (), (name,))
+            if not any(getattr(self, name)):
+                p.add(name, "the field is zero at all times; remove the section for no "
+                      f"field, got {list(getattr(self, name))!r}")
+        freq_ok = p.number("frequency_hz", self.frequency_hz, ge=0.0)
+        if (p.number("phase_rad", self.phase_rad) and freq_ok
+                and self.frequency_hz == 0.0 and self.phase_rad != 0.0):
+            p.add("phase_rad", "must be 0 with frequency_hz = 0 (a static field is the "
+                  f"constant amplitude; the phase plays no part), got {self.phase_rad!r}")
         p.raise_if_any()
         _floatify(self, ("frequency_hz", "phase_rad"))
 
 
 @dataclass(frozen=True)
 class ElectricField(_UniformField):
-    """Uniform applied electric field E(t) = amplitude sin(2 pi f t + phase) (Eq. 22)."""
+    """Uniform applied electric field E(t) = amplitude sin(2 pi f t + phase), or E =
+    amplitude for f = 0 (Eq. 22)."""
 
     AMPLITUDE: ClassVar[str] = "amplitude_n_c"
     amplitude_n_c: Vector
@@ -578,7 +588,8 @@ class ElectricField(_UniformField):
 
 @dataclass(frozen=True)
 class MagneticField(_UniformField):
-    """Uniform applied magnetic field B(t) = amplitude sin(2 pi f t + phase) (Eq. 22)."""
+    """Uniform applied magnetic field B(t) = amplitude sin(2 pi f t + phase), or B =
+    amplitude for f = 0 (Eq. 22)."""
 
     AMPLITUDE: ClassVar[str] = "amplitude_t"
     amplitude_t: Vector
