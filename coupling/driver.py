@@ -192,6 +192,7 @@ class CoupledSimulation:
 
     def _build_dem(self) -> None:
         from coupling.liggghts import BOX_WALLS, Liggghts
+        from coupling.materials import contact_pair
         from liggghts_inputs import deck_path
 
         s = self.scene
@@ -208,6 +209,7 @@ class CoupledSimulation:
             "wall_poisson_ratio": wall.poisson_ratio,
             "timestep_s": s.derived.dem_dt_s, "skin_m": skin, "gravity_m_s2": 0.0,
         }
+        variables["wall_restitution"], variables["wall_friction"] = contact_pair(mat, wall)
         if isinstance(s.domain, FractureDomain):
             self._build_fracture_dem(dem, skin)
             self.dem = dem

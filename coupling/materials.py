@@ -24,7 +24,8 @@ from typing import Any, Self
 
 from lbm import arguments
 
-__all__ = ["CONTACT_FIELDS", "Material", "Replaceable", "label", "real_in_interval"]
+__all__ = ["CONTACT_FIELDS", "Material", "Replaceable", "contact_pair", "label",
+           "real_in_interval"]
 
 #: The four contact properties of a material (the LIGGGHTS ``hertz`` per-type values), in
 #: the order of :class:`Material`'s constructor.
@@ -155,3 +156,21 @@ class Material(Replaceable):
                 f"got {youngs_modulus_pa!r}")
         name = None if self.name is None else f"{self.name} (softened)"
         return self.replace(name=name, youngs_modulus_pa=e)
+
+
+def contact_pair(first: Material, second: Material) -> tuple[float, float]:
+    """Restitution and friction ``(e, mu)`` of a contact between two materials.
+
+    LIGGGHTS takes them per pair of atom types (``coefficientRestitution`` and
+    ``coefficientFriction peratomtypepair``); the pair value is the smaller of the two
+    materials' values, for both: the friction rule of Yade's
+    ``Ip2_FrictMat_FrictMat_FrictPhys`` (contact friction angle = the smaller of the two
+    materials' angles; Smilauer et al., *Yade documentation*, 2nd ed., 2015, Sec.
+    "Contact physics"), and for restitution its ``MatchMaker(algo="min")``: a contact is
+    no more elastic than its more dissipative body.  Young's modulus and Poisson's ratio
+    are per material (LIGGGHTS combines them into ``Y*`` itself).
+    """
+    for name, m in (("first", first), ("second", second)):
+        if not isinstance(m, Material):
+            raise TypeError(f"{name} must be a Material, got {type(m).__name__}")
+    return (min(first.restitution, second.restitution), min(first.friction, second.friction))

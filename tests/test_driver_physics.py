@@ -261,3 +261,20 @@ def test_static_fields_give_q_e_and_q_e_plus_v_cross_b(with_b, tmp_path):
     np.testing.assert_allclose(force[1:, 0], expected, rtol=1e-12, atol=0)
 
 
+# ------------------------------------------------------------------------------ wall material
+
+
+def test_wall_contacts_take_the_wall_material(tmp_path):
+    """A sphere (restitution 0.9) hits a wall of restitution 0.5 head on: it rebounds
+    at 0.5 of its speed (pair value min(0.9, 0.5), coupling.materials.contact_pair)."""
+    d = without_fluid(box_scene(run={"seconds": 2e-3}))
+    d["materials"] = {"q": dict(SOFT, restitution=0.9), "wall": dict(SOFT, restitution=0.5)}
+    d["domain"]["wall_material"] = "wall"
+    d["particles"][0]["position_m"] = [1.2e-3, 1.2e-3, 0.4e-3]
+    d["particles"][0]["velocity_m_s"] = [0.0, 0.0, -0.1]
+    d["dem"] = {"dt_s": 1e-7}
+    d["output"] = {"particles_interval": 10}
+    run(d, tmp_path)
+    (v,) = records(tmp_path, "particles/velocity_m_s")
+    # LIGGGHTS' hertz damping gives e = 0.8001 for e = 0.8 (measured); 1 % here
+    assert v[-1, 0, 2] == pytest.approx(0.5 * 0.1, rel=1e-2)

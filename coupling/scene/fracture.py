@@ -38,7 +38,7 @@ from coupling.fracture import (
     load_packed_state,
     pack_fracture,
 )
-from coupling.materials import Material
+from coupling.materials import Material, contact_pair
 from coupling.scene.sections import FractureDomain
 from coupling.scene.validation import Scene
 
@@ -187,6 +187,7 @@ def fracture_run_variables(scene: Scene, lower_stl: str | os.PathLike[str],
     if scene.derived.dem_dt_s is None:
         raise ValueError("dem: the scene has no DEM time step")
     zlo, zhi = geometry.dem_box_z_m
+    pair = contact_pair(mat, wall)
     return {
         "lower_stl": str(Path(lower_stl).resolve()),
         "upper_stl": str(Path(upper_stl).resolve()),
@@ -195,6 +196,7 @@ def fracture_run_variables(scene: Scene, lower_stl: str | os.PathLike[str],
         "restitution": mat.restitution, "friction": mat.friction,
         "wall_youngs_modulus_pa": wall.youngs_modulus_pa,
         "wall_poisson_ratio": wall.poisson_ratio,
+        "wall_restitution": pair[0], "wall_friction": pair[1],
         "timestep_s": scene.derived.dem_dt_s,
         "skin_m": float(skin_m),
         "gravity_m_s2": 0.0,
