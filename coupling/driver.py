@@ -5,11 +5,17 @@ One coupled step of length ``dt_LBM = N dt_DEM`` (Derived.dem_substeps = N):
 1. read the particle state (positions, velocities, angular velocities) from LIGGGHTS;
 2. map it onto the lattice (IMB footprints, :class:`lbm.imb.IMBCoupling`) and advance the
    fluid one step with the IMB kernel (Eq. 14), which yields the hydrodynamic force and
-   torque on every particle (Eqs. 20-21);
+   torque on every particle (Eqs. 20-21); with ``lattice.inner_fluid = "measured"``
+   (default) the step's change of the momentum of the fluid inside each particle,
+   ``(P_n - P_{n-1}) / dt`` with ``P = sum B c f`` over its covered nodes (and its
+   angular counterpart for the torque), is added (:class:`coupling.forces.InnerFluid`);
 3. evaluate the electromagnetic forces (Eqs. 22-24) every ``k`` DEM steps
    (Derived.em_interval, default N);
-4. inject hydrodynamic + electromagnetic force and torque into LIGGGHTS as per-atom
-   external forces (``fix couple/lb/onetoone``, exact impulse) and run the DEM substeps.
+4. inject hydrodynamic + electromagnetic force (+ the buoyant weight under
+   ``[gravity]``, :mod:`coupling.forces`) and torque into LIGGGHTS as per-atom external
+   forces (``fix couple/lb/onetoone``, exact impulse) and run the DEM substeps;
+5. record, and end the run early if a ``[run.stop_when]`` condition or the
+   ``stop_when`` callable says so (:mod:`coupling.stopping`).
 
 Only the parts a scene needs are built: no lattice without a fluid, no IMB without
 particles, no EM object without a charge and a field (or Coulomb/Biot-Savart between

@@ -96,7 +96,7 @@ class InnerFluid:
     remains is the force of the exterior fluid, whose explicit update is stable while
     the fluid mass dragged along in one step stays below about twice the particle mass.
     The correction is therefore stable for light particles too; measured at
-    ``rho_p / rho_f`` = 1.17, 1.0 and 0.8 (tests/test_inner_fluid.py).
+    ``rho_p / rho_f`` = 1.17, 1.0 and 0.8 (tests/test_driver_physics.py).
 
     Parameters
     ----------
