@@ -4,12 +4,15 @@ against its target (slow: about 1500 coupled steps on 67 x 67 x 107 nodes, 4-7 m
 the shared 2-core machine).
 
 The full table (E1-E4 at d/dx = 10 and 16) is run by hand with
-``emlbdem validate settling --resolution 16 --json``.
+``emlbdem validate settling --resolution 16 --json``; its numbers are in
+docs/validation.md and tests/regression/settling.json.
 """
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,6 +31,8 @@ from coupling.checks.settling import (
     settling_scene,
 )
 from coupling.scene import scene_from_dict
+
+REGRESSION = Path(__file__).resolve().parents[1] / "regression" / "settling.json"
 
 
 def test_peak_and_rise_time_of_a_known_series():
@@ -72,9 +77,15 @@ def test_settling_scene_is_the_experiment():
 @pytest.mark.slow
 def test_e1_at_d10_meets_its_target(tmp_path):
     """E1 (Re 1.5) at d/dx = 10, run to 1.7 s (the experiment peaks at 1.56 s, ours on a
-    plateau from 1.5 s on): the peak within the target of u_inf."""
+    plateau from 1.5 s on): the peak within the target of u_inf, and the same numbers as
+    the full run recorded in tests/regression/settling.json."""
     row = run_case(CASES["E1"], 10, tmp_path, seconds=1.7)
     assert row["status"] == "completed"
     assert abs(row["peak_error"]) <= TARGET
+    ref = json.loads(REGRESSION.read_text())["short_ci_run"]
+    # our own output: the same code gives the same numbers to round-off; 1e-6 leaves room
+    # for changes of the summation order in the kernels only
+    assert row["peak_m_s"] == pytest.approx(ref["peak_m_s"], rel=1e-6)
+    assert row["t90_s"] == pytest.approx(ref["t90_s"], rel=1e-6)
     # against the digitised experiment (reported, documented in docs/validation.md)
     assert row["trace_peak_error"] == pytest.approx(row["peak_m_s"] / TRACES["E1"]["peak_m_s"] - 1)
