@@ -243,6 +243,8 @@ def write(sim: Any) -> tuple[Path, int]:
         arrays.update(fluid_f=f, fluid_time_step=np.array(time_step))
     if sim.imb is not None:
         arrays.update(object_state(sim.imb, "imb_"))
+    if sim._inner is not None:
+        arrays.update(object_state(sim._inner, "inner_"))
     arrays.update(hydro_force_n=sim._hydro_force, hydro_torque_nm=sim._hydro_torque,
                   em_force_n=sim._em_force, em_force_time_s=np.array(sim._em_force_time))
     path = write_checkpoint(out / CHECKPOINT_NAME, arrays, step, step * sim.step_dt_s,
@@ -325,6 +327,8 @@ def restore(sim: Any, ck: Checkpoint) -> None:
         sim.fluid.set_state((int(a["fluid_time_step"]), f))
     if sim.imb is not None:
         load_object_state(sim.imb, a, "imb_")
+    if sim._inner is not None:
+        load_object_state(sim._inner, a, "inner_")
     if sim.dem is not None:
         pos, vel, om = sim._dem_state()
         for name, now in (("dem_positions_m", pos), ("dem_velocities_m_s", vel),
@@ -382,14 +386,19 @@ def resume(sim: Any, checkpoint: str | Path) -> None:
 
 
 def expected_records(sim: Any) -> dict[str, int]:
-    """The last record of each kind a results file must hold at ``sim``'s step (records
-    are written after steps 1, 2, ...: walls every step, particles and fields every
-    ``output.*_interval``)."""
+    """The last record of each kind a results file must hold at ``sim``'s step: the
+    initial state at step 0, then particles and fields every ``output.*_interval`` steps;
+    walls after every step with a fluid, with the particle records without one
+    (:mod:`coupling.dem_only`)."""
     n, out = int(sim.step), sim.scene.output
-    expect = {"walls": n} if sim.dem is not None and sim.dem.walls and n else {}
-    if sim.particles.n and n >= out.particles_interval:
+    expect = {}
+    if sim.dem is not None and sim.dem.walls:
+        last = n if sim.fluid is not None else n - n % out.particles_interval
+        if last:
+            expect["walls"] = last
+    if sim.particles.n:
         expect["particles"] = n - n % out.particles_interval
-    if sim.fluid is not None and out.fields_interval and n >= out.fields_interval:
+    if sim.fluid is not None and out.fields_interval:
         expect["fields"] = n - n % out.fields_interval
     return expect
 

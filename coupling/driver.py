@@ -5,13 +5,19 @@ One coupled step of length ``dt_LBM = N dt_DEM`` (Derived.dem_substeps = N):
 1. read the particle state (positions, velocities, angular velocities) from LIGGGHTS;
 2. map it onto the lattice (IMB footprints, :class:`lbm.imb.IMBCoupling`) and advance the
    fluid one step with the IMB kernel (Eq. 14), which yields the hydrodynamic force and
-   torque on every particle (Eqs. 20-21);
+   torque on every particle (Eqs. 20-21); with ``lattice.inner_fluid = "measured"``
+   (default) the step's change of the momentum of the fluid inside each particle,
+   ``(P_n - P_{n-1}) / dt`` with ``P = sum B c f`` over its covered nodes (and its
+   angular counterpart for the torque), is added (:class:`coupling.forces.InnerFluid`);
 3. evaluate the electromagnetic forces (Eqs. 22-24) every ``k`` DEM steps
    (Derived.em_interval, default N);
-4. inject hydrodynamic + electromagnetic force and torque into LIGGGHTS as per-atom
-   external forces (``fix couple/lb/onetoone``, exact impulse) and run the DEM substeps.
+4. inject hydrodynamic + electromagnetic force (+ the buoyant weight under
+   ``[gravity]``, :mod:`coupling.forces`) and torque into LIGGGHTS as per-atom external
+   forces (``fix couple/lb/onetoone``, exact impulse) and run the DEM substeps.
    A DEM-only scene runs the steps up to its next record, checkpoint or EM update as one
-   LIGGGHTS ``run N`` (:mod:`coupling.dem_only`).
+   LIGGGHTS ``run N`` (:mod:`coupling.dem_only`);
+5. record, and end the run early if a ``[run.stop_when]`` condition or the
+   ``stop_when`` callable says so (:mod:`coupling.stopping`).
 
 Only the parts a scene needs are built: no lattice without a fluid, no IMB without
 particles, no EM object without a charge and a field (or Coulomb/Biot-Savart between
@@ -35,13 +41,20 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Self
 
 import numpy as np
 
 from coupling import checkpointing
+from coupling.forces import periodic_weight_balance_m_s2
+from coupling.particles import (
+    ParticleSet,
+    insert_spheres,
+    particle_properties,
+    scene_particles,
+    set_initial_motion,
+)
 from coupling.run_summary import (  # RunInterrupted: importable from here too
     RunInterrupted,  # noqa: F401
     RunSummary,
@@ -65,6 +78,9 @@ from coupling.scene import (
 )
 from lbm.arguments import integer
 
+__all__ = ["PARTS", "CoupledSimulation", "ParticleSet", "RunSummary", "SimulationError",
+           "scene_particles"]
+
 #: Part names used in the run summary and the coupled benchmark.
 PARTS = ("lbm", "imb_map", "imb_force", "em", "dem", "output", "health")
 
@@ -72,67 +88,6 @@ _WEIGHTING_NAMES = {"eps": "epsilon", "noble_torczynski": "noble_torczynski"}
 #: Particle count from which their insertion into LIGGGHTS shows a progress bar (2e4
 #: took about 3 s on the loaded 2-core machine).
 _BAR_PARTICLES = 20_000
-
-
-@dataclass(frozen=True)
-class ParticleSet:
-    """The scene's particles as arrays in id order (id = index + 1 in LIGGGHTS)."""
-
-    positions_m: np.ndarray
-    velocities_m_s: np.ndarray
-    diameters_m: np.ndarray
-    densities_kg_m3: np.ndarray
-    charges_c: np.ndarray
-    material: str | None
-
-    @property
-    def n(self) -> int:
-        return int(self.diameters_m.size)
-
-
-def scene_particles(scene: Scene, base_dir: Path | None = None,
-                    cache_dir: Path | None = None, *, progress: bool = False) -> ParticleSet:
-    """Collect explicit or packed particles of a scene into arrays.
-
-    Packed particles come from :func:`coupling.scene.fracture.packed_state_for_scene`:
-    ``packing.state_path`` (relative to ``base_dir``), else a matching
-    ``packed_state.npz`` in ``cache_dir``, else a fresh packing run cached there (with
-    progress bars if ``progress``).
-
-    Raises
-    ------
-    ValueError
-        Particles of several materials (the bundled decks have one particle material).
-    """
-    if scene.particles:
-        pts = scene.particles
-        materials = sorted({p.material for p in pts})
-        if len(materials) > 1:
-            raise ValueError(f"particles[*].material: the bundled LIGGGHTS decks take one "
-                             f"particle material, got {materials}")
-        return ParticleSet(
-            positions_m=np.array([p.position_m for p in pts], dtype=float),
-            velocities_m_s=np.array([p.velocity_m_s for p in pts], dtype=float),
-            diameters_m=np.array([p.diameter_m for p in pts], dtype=float),
-            densities_kg_m3=np.array([p.density_kg_m3 for p in pts], dtype=float),
-            charges_c=np.array([p.charge_c for p in pts], dtype=float),
-            material=materials[0])
-    if scene.packing is not None:
-        from coupling.scene.fracture import packed_state_for_scene
-
-        pk = scene.packing
-        state, _ = packed_state_for_scene(scene, base_dir=base_dir, cache_dir=cache_dir,
-                                          progress=progress)
-        n = state.n_particles
-        return ParticleSet(
-            positions_m=np.asarray(state.positions_m, dtype=float),
-            velocities_m_s=np.zeros((n, 3)),
-            diameters_m=2.0 * np.asarray(state.radii_m, dtype=float),
-            densities_kg_m3=np.full(n, pk.density_kg_m3),
-            charges_c=np.full(n, pk.charge_c),
-            material=pk.material)
-    empty = np.zeros((0, 3))
-    return ParticleSet(empty, empty.copy(), np.zeros(0), np.zeros(0), np.zeros(0), None)
 
 
 class CoupledSimulation:
@@ -147,14 +102,23 @@ class CoupledSimulation:
     progress : show a progress bar (tqdm) on stderr.
     health_interval : coupled steps between health checks (>= 1).
     overwrite : replace an existing ``results.h5``.
+    stop_when : a callable ``stop_when(sim) -> str | None`` called after every coupled
+        step (with ``sim.step`` done and recorded); a non-empty string ends the run with
+        the status ``"condition met: <string> at step N"``, as ``[run.stop_when]`` does
+        (:meth:`stop_reason`).
     """
 
     def __init__(self, scene: Scene, out_dir: str | Path, *, scene_toml: str | None = None,
                  base_dir: str | Path | None = None, progress: bool = True,
-                 health_interval: int = 50, overwrite: bool = True) -> None:
+                 health_interval: int = 50, overwrite: bool = True,
+                 stop_when: Callable[[CoupledSimulation], str | None] | None = None) -> None:
         if not isinstance(scene, Scene):
             raise TypeError(f"scene must be a coupling.scene.Scene, got {type(scene).__name__}")
         health_interval = integer("health_interval", health_interval, ge=1)
+        if stop_when is not None and not callable(stop_when):
+            raise TypeError(f"stop_when must be a callable (sim) -> str | None, got "
+                            f"{type(stop_when).__name__}")
+        self.stop_when = stop_when
         self.scene = scene
         self.out_dir = Path(out_dir)
         self.scene_toml = scene_toml
@@ -166,6 +130,8 @@ class CoupledSimulation:
         self.cost = self._check_memory()
         self.particles = scene_particles(scene, self.base_dir, self.out_dir,
                                          progress=self.progress)
+        #: Fluid acceleration [m/s^2] balancing the particles' weight on periodic axes.
+        self._weight_balance = periodic_weight_balance_m_s2(scene, self.particles)
         self._speed_estimate_m_s = self._loaded_speed_estimate()
         self._check_loaded_mach()
         d = scene.derived
@@ -187,6 +153,12 @@ class CoupledSimulation:
         self._hydro_force = np.zeros((self.particles.n, 3))
         self._hydro_torque = np.zeros((self.particles.n, 3))
         self._walls: Any = None  # DEM-only: coupling.dem_only.WallRecorder
+        #: Buoyant weight (rho_p - rho_f) V g [N] of each particle with a fluid (the
+        #: DEM-only weight m g is LIGGGHTS' ``fix gravity``).
+        self._gravity_force = np.zeros((self.particles.n, 3))
+        #: The inner-fluid correction (``lattice.inner_fluid = "measured"``,
+        #: :class:`coupling.forces.InnerFluid`).
+        self._inner: Any = None
         self._last_good: dict[str, Any] | None = None
         #: The buffer the first fluid step after a good health check writes into instead
         #: of the one holding the good state (:meth:`_remember_good`).
@@ -251,13 +223,14 @@ class CoupledSimulation:
         if s.fluid.enabled:
             self._build_fluid()
             self.active_parts.append("lbm")
-            if any(s.body_force.acceleration_m_s2):
+            if any(s.body_force.acceleration_m_s2) or self._weight_balance.any():
                 self.active_parts.append("body_force")
             if self.particles.n:
                 self._build_imb()
                 self.active_parts.append("imb")
         if self.particles.n:
             self._build_em()
+            self._build_gravity()
             self.active_parts.append("walls")
         # allocate (and fault in) the last-good-state buffer now, not in the first timed
         # step of run(): its page faults varied by ~40 ms between runs of fracture_35
@@ -265,6 +238,7 @@ class CoupledSimulation:
 
     def _build_dem(self) -> None:
         from coupling.liggghts import BOX_WALLS, Liggghts
+        from coupling.materials import contact_pair
         from liggghts_inputs import deck_path
 
         s = self.scene
@@ -282,6 +256,7 @@ class CoupledSimulation:
             "timestep_s": s.derived.dem_dt_s, "skin_m": skin, "gravity_m_s2": 0.0,
             **self._restart_variables,
         }
+        variables["wall_restitution"], variables["wall_friction"] = contact_pair(mat, wall)
         if isinstance(s.domain, FractureDomain):
             self._build_fracture_dem(dem, skin)
             self.dem = dem
@@ -291,44 +266,27 @@ class CoupledSimulation:
             variables.update(box_x_m=lx, box_y_m=ly, box_z_m=lz)
             # box.in always defines its lattice-fill region `inner`; keep it non-empty
             variables["inner_margin_m"] = 0.25 * min(lx, ly, lz)
+            periodic = s.domain.periodic
+            for axis, per in zip("xyz", periodic, strict=True):
+                variables[f"walls_{axis}"] = 0 if per else 1
             dem.file(deck_path("box.in"), variables)
+            walls = [w for w in BOX_WALLS if w in s.domain.wall_names]
             chunk = self._dem_chunks()[0] if s.fluid.enabled else None
-            dem.declare_walls(plane=BOX_WALLS, chunk_steps=chunk)
+            dem.declare_walls(plane=walls, chunk_steps=chunk)
         else:  # pragma: no cover - guarded by _check_supported
             raise TypeError(f"domain: no DEM deck for {type(s.domain).__name__}")
         self.dem = dem
         if not self._restart_variables:  # else the atoms came from the restart file
-            self._insert_particles(dem, s.domain.periodic)
-
-    def _insert_particles(self, dem: Any, periodic: tuple[bool, bool, bool]) -> None:
-        """Insert the particles (ids 1..n in scene order) at once and set their initial
-        velocities (:meth:`coupling.liggghts.Liggghts.add_spheres`)."""
-        p = self.particles
-        bar = None
-        if self.progress and p.n >= _BAR_PARTICLES:
-            from tqdm import tqdm
-
-            bar = tqdm(total=p.n, desc="inserting particles", unit="", dynamic_ncols=True,
-                       leave=False)
-        try:
-            ids = dem.add_spheres(p.positions_m, p.diameters_m, p.densities_kg_m3,
-                                  periodic=periodic,
-                                  progress=None if bar is None else bar.update)
-        finally:
-            if bar is not None:
-                bar.close()
-        if dem.natoms != p.n or not np.array_equal(ids, np.arange(1, p.n + 1)):
-            raise RuntimeError(f"LIGGGHTS holds {dem.natoms} atoms after inserting {p.n} "
-                               f"(log: {dem.log_path})")
-        moving = np.flatnonzero(np.any(p.velocities_m_s != 0.0, axis=1))
-        if moving.size:
-            dem.velocities[dem.index_of_id(moving + 1)] = p.velocities_m_s[moving]
+            insert_spheres(dem, p, periodic, progress=self.progress)
+            set_initial_motion(dem, p)
 
     def _loaded_speed_estimate(self) -> float:
         """:func:`coupling.scene.particle_speed_estimate` [m/s] of the particles actually
         loaded (a packing read from a state file is known only here)."""
         p = self.particles
         speeds = np.sqrt((p.velocities_m_s ** 2).sum(axis=1))
+        if p.omegas_rad_s is not None:  # the fastest surface point, |v| + |omega| r
+            speeds = speeds + 0.5 * p.diameters_m * np.sqrt((p.omegas_rad_s ** 2).sum(axis=1))
         return particle_speed_estimate(self.scene, zip(
             p.diameters_m.tolist(), p.densities_kg_m3.tolist(), p.charges_c.tolist(),
             speeds.tolist(), strict=True))
@@ -353,9 +311,9 @@ class CoupledSimulation:
         dem.declare_walls(mesh=("lower", "upper"))
         if self._restart_variables:  # the atoms came from the restart file
             return
-        # the slot is periodic in x and y: spheres may straddle the seam, only z is
-        # checked against the box
-        self._insert_particles(dem, (True, True, False))
+        p = self.particles
+        insert_spheres(dem, p, self.scene.domain.periodic, progress=self.progress)
+        set_initial_motion(dem, p)
 
     def _lattice_origin(self) -> np.ndarray:
         """SI position [m] of the lattice frame's corner: node (k, j, i) sits at
@@ -399,8 +357,8 @@ class CoupledSimulation:
         lat = s.lattice
         units = LatticeUnits(lat.dx_m, d.lbm_dt_s, s.fluid.density_kg_m3)
         nx, ny, nz = d.nodes
-        g = np.asarray(units.to_lattice(np.asarray(s.body_force.acceleration_m_s2),
-                                        "acceleration"), dtype=float)
+        accel = np.asarray(s.body_force.acceleration_m_s2) + self._weight_balance
+        g = np.asarray(units.to_lattice(accel, "acceleration"), dtype=float)
         solid = None
         self._origin_m = self._lattice_origin()
         if isinstance(s.domain, FractureDomain):
@@ -441,6 +399,10 @@ class CoupledSimulation:
                                0.5 * self.particles.diameters_m / dx,
                                vel * self.units.dt_s / dx, om * self.units.dt_s,
                                ids=np.arange(1, self.particles.n + 1))
+        if lat.inner_fluid == "measured":
+            from coupling.forces import InnerFluid
+
+            self._inner = InnerFluid(self.imb, self.fluid.f)
 
     def _build_em(self) -> None:
         from coupling.em import ElectromagneticForces, UniformField
@@ -466,6 +428,20 @@ class CoupledSimulation:
         if terms:
             self.em = em
             self.active_parts.extend(terms)
+
+    def _build_gravity(self) -> None:
+        """``[gravity]`` (:mod:`coupling.forces`): with a fluid the buoyant weight of each
+        particle joins its external force; without one LIGGGHTS applies ``m g``."""
+        s = self.scene
+        if s.gravity is None:
+            return
+        if s.fluid.enabled:
+            from coupling.forces import buoyant_weight_n
+
+            self._gravity_force = buoyant_weight_n(s, self.particles)
+        else:
+            self.dem.set_gravity(s.gravity.acceleration_m_s2)
+        self.active_parts.append("gravity")
 
     # ------------------------------------------------------------------ state access
     def _dem_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -511,6 +487,10 @@ class CoupledSimulation:
         t2 = time.perf_counter()
         _, self._hydro_force, self._hydro_torque = self.imb.forces_si(
             dx, dt, self.units.rho_kg_m3)
+        if self._inner is not None:
+            force, torque = self._inner.correction(fl.f, dx, dt, self.units.rho_kg_m3)
+            self._hydro_force += force
+            self._hydro_torque += torque
         t3 = time.perf_counter()
         self.timings["imb_map"] += t1 - t0
         self.timings["lbm"] += t2 - t1
@@ -549,7 +529,8 @@ class CoupledSimulation:
             refresh = self.em_interval <= self.substeps or self.step % every == 0
             force = self._em_forces(t) if refresh else self._em_force
             t0 = time.perf_counter()
-            dem.set_external(self._hydro_force + force, self._hydro_torque)
+            dem.set_external(self._hydro_force + force + self._gravity_force,
+                             self._hydro_torque)
             dem.run(nsub, walls="mean")
             self.timings["dem"] += time.perf_counter() - t0
             for w in walls:
@@ -597,6 +578,24 @@ class CoupledSimulation:
                             f"mach_limit {limit:g}; use a smaller dt or a weaker forcing")
         return None
 
+    def stop_reason(self) -> str | None:
+        """Why the run should end now: a ``[run.stop_when]`` condition
+        (:func:`coupling.stopping.stop_reason`), then the ``stop_when`` callable; or
+        None."""
+        if self.scene.run.stop_when is not None and self.dem is not None and self.particles.n:
+            from coupling.stopping import stop_reason
+
+            pos, vel, _ = self._dem_state()
+            reason = stop_reason(self.scene, self.step * self.step_dt_s, pos, vel,
+                                 0.5 * self.particles.diameters_m)
+            if reason is not None:
+                return reason
+        if self.stop_when is not None:
+            reason = self.stop_when(self)
+            if reason:
+                return str(reason)
+        return None
+
     def _keep_good_buffer(self) -> None:
         """After the first fluid step since a good health check: the buffer the next step
         would write into holds the good state, so give the fluid the spare one instead."""
@@ -628,6 +627,8 @@ class CoupledSimulation:
         if self.dem is not None and self.particles.n:
             pos, vel, om = self._dem_state()
             state.update(positions_m=pos, velocities_m_s=vel, omega_rad_s=om)
+        if self._inner is not None:
+            state.update(self._inner.state())
         self._last_good = state
 
     def restore(self, checkpoint: str | Path) -> int:
@@ -651,7 +652,8 @@ class CoupledSimulation:
             else None
         walls = list(self.dem.walls) if self.dem is not None else []
         return H5Writer(path, scene=s, scene_toml=self.scene_toml, n_particles=self.particles.n,
-                        wall_names=walls, field_shape=shape, overwrite=self.overwrite)
+                        wall_names=walls, field_shape=shape, overwrite=self.overwrite,
+                        spin=True, particle_properties=particle_properties(self.particles))
 
     def _record(self, h5: Any, vtk: Any, walls: dict[str, np.ndarray]) -> None:
         s = self.scene
@@ -660,13 +662,17 @@ class CoupledSimulation:
         if walls:
             h5.append_walls(self.step, t, walls)
         if self.particles.n and self.step % s.output.particles_interval == 0:
-            pos, vel, _ = self._dem_state()
+            pos, vel, om = self._dem_state()
             ids = np.arange(1, self.particles.n + 1)
             h5.append_particles(self.step, t, ids, pos, vel, self._hydro_force,
-                                self._em_force)
+                                self._em_force, omega_rad_s=om,
+                                hydro_torque_n_m=self._hydro_torque)
             if vtk is not None:
                 vtk.write_particles(self.step, t, pos, 0.5 * self.particles.diameters_m, ids,
-                                    vel, self._hydro_force + self._em_force)
+                                    vel, self._hydro_force + self._em_force,
+                                    point_data={"omega_rad_s": om,
+                                                "charge_c": self.particles.charges_c,
+                                                "density_kg_m3": self.particles.densities_kg_m3})
         fi = s.output.fields_interval
         if self.fluid is not None and fi and self.step % fi == 0:
             rho_si, u_si = self.fluid_fields_si()

@@ -7,7 +7,8 @@ SIGINT/SIGTERM are deferred to the end of a coupled step
 (:class:`coupling.lifecycle.DeferredStop`), writes the checkpoints its
 :class:`~coupling.checkpointing.CheckpointSchedule` asks for, and ends with exactly one
 status in ``summary.json`` and the HDF5 file (:mod:`coupling.run_summary`): ``completed``
-only when every step ran.  While it steps, a LIGGGHTS ``ERROR`` that ends the process
+only when every step ran, ``condition met: ...`` when a stop condition ended it
+(:meth:`~coupling.driver.CoupledSimulation.stop_reason`).  While it steps, a LIGGGHTS ``ERROR`` that ends the process
 still marks both ``failed`` (:func:`coupling.lifecycle.on_process_exit`).
 """
 
@@ -20,6 +21,7 @@ from typing import Any
 from coupling import checkpointing
 from coupling.lifecycle import DeferredStop, on_process_exit, remove_exit_handler, step_hook
 from coupling.run_summary import (
+    CONDITION_MET,
     RunInterrupted,
     RunSummary,
     SimulationError,
@@ -84,6 +86,9 @@ def run_simulation(sim: Any, resume_from: str | Path | None = None) -> RunSummar
             t0 = time.perf_counter()
             sim._remember_good()
             sim.timings["health"] += time.perf_counter() - t0
+            if resume_from is None and sim.step == 0:
+                sim._record(h5, vtk, {})  # the initial state, step 0
+            condition = None
             while sim.step < sim.n_steps and not stop.requested:
                 steps = sim._coupled_step(h5, vtk)
                 if bar is not None:
@@ -92,14 +97,18 @@ def run_simulation(sim: Any, resume_from: str | Path | None = None) -> RunSummar
                         bar.set_postfix_str(f"t={sim.step * sim.step_dt_s:.4g} s")
                 if hook is not None and sim.step - steps < hook[0] <= sim.step:
                     run_step_hook(sim.dem, hook[1])
+                met = sim.stop_reason()
+                if met is not None:
+                    condition = f"{CONDITION_MET}: {met} at step {sim.step}"
+                    break
                 if schedule.enabled and sim.step < sim.n_steps and schedule.due(sim.step):
                     checkpointing.checkpoint(sim, h5, schedule)
-            interrupted = stop.requested and sim.step < sim.n_steps
+            interrupted = condition is None and stop.requested and sim.step < sim.n_steps
             loop_s = time.perf_counter() - t_start  # the last checkpoint is not timed
             if interrupted or schedule.enabled:
                 checkpointing.checkpoint(sim, h5, schedule, timed=False)
             status = (f"interrupted: {stop.name} at step {sim.step}" if interrupted
-                      else "completed")
+                      else condition or "completed")
     except SimulationError as exc:
         status, error = f"stopped: {exc}", exc
     except BaseException as exc:  # noqa: BLE001 - recorded as failed, then re-raised
@@ -112,6 +121,8 @@ def run_simulation(sim: Any, resume_from: str | Path | None = None) -> RunSummar
         summary = sim._summary(status, wall, h5)
         if status == "completed":
             h5.mark_completed()
+        elif status.startswith(CONDITION_MET):
+            h5.mark_condition(status)
         elif status.startswith("interrupted"):
             h5.mark_interrupted(str(stop.name), sim.step)
         elif error is not None and not isinstance(error, SimulationError):

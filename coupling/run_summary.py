@@ -3,7 +3,8 @@ when its state went bad, :class:`RunInterrupted` when a signal stopped it.
 
 All are made by :class:`coupling.driver.CoupledSimulation` and importable from
 :mod:`coupling.driver` as well.  A run's status (in the summary, ``summary.json`` and the
-HDF5 ``status`` attribute) is one of ``completed``, ``stopped: <reason> at step N`` (the
+HDF5 ``status`` attribute) is one of ``completed``, ``condition met: <which> at step N``
+(a stop condition ended it, :data:`CONDITION_MET`), ``stopped: <reason> at step N`` (the
 state went bad), ``interrupted: <signal> at step N`` (resumable) and ``failed: <reason>
 at step N`` (LIGGGHTS ended the process, or an error in the program); it says
 ``completed`` only when every step ran.
@@ -19,6 +20,11 @@ from pathlib import Path
 from typing import Any
 
 from coupling.lifecycle import Interrupted, atomic_write_text
+
+#: Status prefix of a run that a ``[run.stop_when]`` condition (or a ``stop_when``
+#: callable) ended: ``"condition met: <which> at step N"``.  Not a failure: the run did
+#: what it was asked to, but not to the end of its duration.
+CONDITION_MET = "condition met"
 
 
 class SimulationError(RuntimeError):
@@ -61,8 +67,9 @@ class RunSummary:
     """What a run did."""
 
     status: str
-    """``completed``, or ``stopped: ...``, ``interrupted: ...``, ``failed: ...`` (see
-    the module docstring)."""
+    """``completed``, ``condition met: <which> at step N`` (ended by a stop condition,
+    :data:`CONDITION_MET`), or ``stopped: ...``, ``interrupted: ...``, ``failed: ...``
+    (see the module docstring)."""
     steps: int
     """Coupled steps done (counted from the start of the run, also when resumed)."""
     simulated_s: float

@@ -17,15 +17,17 @@ from typing import Any, ClassVar
 
 from coupling.fracture import FractureGeometry
 from coupling.materials import CONTACT_FIELDS
-from coupling.scene.errors import SceneError, _floatify, _Problems, _set
+from coupling.scene.errors import SceneError, _floatify, _Problems, _set, _show
 
 __all__ = [
     "COULOMB_K_N_M2_C2",
     "DOMAINS",
     "IMB_WEIGHTINGS",
+    "INNER_FLUID_MODELS",
     "LIGGGHTS_MIN_RESTITUTION",
     "LIGGGHTS_MIN_YOUNGS_MODULUS_PA",
     "MATERIAL_KEYS",
+    "OMIT_DEFAULT",
     "PRECISIONS",
     "RAYLEIGH_FRACTION_LIMIT",
     "SOLID_OPERATORS",
@@ -38,12 +40,14 @@ __all__ = [
     "ElectricField",
     "Fluid",
     "FractureDomain",
+    "Gravity",
     "Lattice",
     "MagneticField",
     "Output",
     "Packing",
     "Particle",
     "Run",
+    "StopWhen",
     "Vector",
     "domain_from_geometry",
     "geometry_from_domain",
@@ -55,6 +59,11 @@ __all__ = [
 COULOMB_K_N_M2_C2 = 8.9875517923e9
 
 Vector = tuple[float, float, float]
+
+#: ``metadata`` of a section field that :meth:`coupling.scene.Scene.to_dict` leaves out
+#: while it holds its default (keys added to a section after scenes were hashed: the
+#: scenes that do not use them keep their dict, and so their sweep point hashes).
+OMIT_DEFAULT = {"omit_default": True}
 
 
 def section_fields(section: Any) -> list[dataclasses.Field[Any]]:
@@ -73,9 +82,14 @@ def _init_fields(cls: type) -> tuple[dataclasses.Field[Any], ...]:
 
 @dataclass(frozen=True)
 class BoxDomain:
-    """A closed cuboid box with six no-slip walls (half-way bounce-back on the faces).
+    """A cuboid box: each axis bounded by two no-slip walls (half-way bounce-back on the
+    faces, LIGGGHTS plane walls), or periodic (``periodic``).
 
-    The wall names (for wall-force output) are ``xlo, xhi, ylo, yhi, zlo, zhi``.
+    A box periodic on all axes holds a suspension in bulk (no walls at all): the lattice
+    streams across the faces, LIGGGHTS uses ``boundary p``, the IMB footprints wrap and
+    the pair EM forces take the minimum image (which needs ``coulomb.cutoff_m`` at most
+    half the shortest periodic length).  The wall names (for wall-force output) are
+    ``xlo, xhi, ylo, yhi, zlo, zhi``, less those of the periodic axes.
     """
 
     KIND: ClassVar[str] = "box"
@@ -85,12 +99,21 @@ class BoxDomain:
     wall_material: str | None = None
     """Name of the ``[materials.NAME]`` entry of the walls; required when there are
     particles."""
+    periodic: tuple[bool, bool, bool] = field(default=(False, False, False),
+                                              metadata=OMIT_DEFAULT)
+    """Whether x, y, z are periodic ``[px, py, pz]`` (default: walls on every axis)."""
 
     def __post_init__(self) -> None:
         p = _Problems()
         if p.vector("size_m", self.size_m, positive=True):
             _floatify(self, (), ("size_m",))
         p.string("wall_material", self.wall_material, optional=True)
+        flags = self.periodic
+        if (not isinstance(flags, tuple | list) or len(flags) != 3
+                or not all(isinstance(f, bool) for f in flags)):
+            p.add("periodic", f"must be 3 booleans [px, py, pz], got {_show(flags)}")
+        else:
+            _set(self, "periodic", tuple(flags))
         p.raise_if_any()
 
     @property
@@ -99,14 +122,10 @@ class BoxDomain:
         return self.size_m
 
     @property
-    def periodic(self) -> tuple[bool, bool, bool]:
-        """Whether x, y, z are periodic."""
-        return (False, False, False)
-
-    @property
     def wall_names(self) -> tuple[str, ...]:
         """Names of the walls, in the order used for wall-force output."""
-        return ("xlo", "xhi", "ylo", "yhi", "zlo", "zhi")
+        return tuple(name for axis, per in zip("xyz", self.periodic, strict=True)
+                     if not per for name in (f"{axis}lo", f"{axis}hi"))
 
 
 @dataclass(frozen=True)
@@ -311,6 +330,9 @@ PRECISIONS = ("float64", "float32")
 IMB_WEIGHTINGS = ("eps", "noble_torczynski")
 #: Allowed ``lattice.solid_operator`` values: NBB (Eq. 17), SP (Eq. 18), HBB (Eq. 19).
 SOLID_OPERATORS = ("nbb", "sp", "hbb")
+#: Allowed ``lattice.inner_fluid`` values: give the change of the momentum of the fluid
+#: inside each particle back to it (``"measured"``), or not (``"none"``).
+INNER_FLUID_MODELS = ("measured", "none")
 
 
 @dataclass(frozen=True)
@@ -346,6 +368,11 @@ class Lattice:
     rotation are used every step).  0 (default): every particle re-mapped every step.
     Measured for an a/dx = 3 sphere (``lbm.imb.SUGGESTED_REMAP_TOLERANCE``): at 0.05 dx the
     mean drag changes by 1.3e-5 of itself and the step-to-step force by 0.09 % rms."""
+    inner_fluid: str = field(default="measured", metadata=OMIT_DEFAULT)
+    """The fluid inside each particle: ``"measured"`` (default) returns the change of its
+    momentum and angular momentum to the particle every step (the IMB force charges the
+    particle for accelerating it; :class:`coupling.driver.CoupledSimulation`), ``"none"``
+    leaves the particle carrying it (an extra inertia of up to ``rho_f V``)."""
 
     def __post_init__(self) -> None:
         p = _Problems()
@@ -361,6 +388,7 @@ class Lattice:
         p.integer("subcell_resolution", self.subcell_resolution, ge=1)
         p.number("mach_limit", self.mach_limit, gt=0.0, le=1.0)
         p.number("remap_tolerance", self.remap_tolerance, ge=0.0, le=0.5)
+        p.string("inner_fluid", self.inner_fluid, choices=INNER_FLUID_MODELS)
         p.raise_if_any()
         _floatify(self, ("dx_m", "tau", "dt_s", "mach_limit", "remap_tolerance"))
 
@@ -427,6 +455,14 @@ class Particle:
     """Electric charge q [C] (Eq. 22)."""
     velocity_m_s: Vector = (0.0, 0.0, 0.0)
     """Initial velocity [m s^-1]."""
+    angular_velocity_rad_s: Vector = field(default=(0.0, 0.0, 0.0), metadata=OMIT_DEFAULT)
+    """Initial angular velocity [rad s^-1]."""
+
+    @property
+    def surface_speed_m_s(self) -> float:
+        """Largest initial speed of a point of the sphere, ``|v| + |omega| d / 2`` [m/s]."""
+        return (math.hypot(*self.velocity_m_s)
+                + 0.5 * self.diameter_m * math.hypot(*self.angular_velocity_rad_s))
 
     def __post_init__(self) -> None:
         if _plain_particle(self):
@@ -440,6 +476,8 @@ class Particle:
         p.number("charge_c", self.charge_c)
         if p.vector("velocity_m_s", self.velocity_m_s):
             _floatify(self, (), ("velocity_m_s",))
+        if p.vector("angular_velocity_rad_s", self.angular_velocity_rad_s):
+            _floatify(self, (), ("angular_velocity_rad_s",))
         p.raise_if_any()
         _floatify(self, ("diameter_m", "density_kg_m3", "charge_c"))
 
@@ -554,31 +592,41 @@ class Dem:
 
 @dataclass(frozen=True)
 class _UniformField:
-    """A uniform applied field ``amplitude sin(2 pi f t + phase)`` (Eq. 22).
+    """A uniform applied field ``amplitude sin(2 pi f t + phase)``, or the constant
+    ``amplitude`` for ``f = 0`` (Eq. 22; :class:`coupling.em.UniformField`).
 
     A subclass adds the amplitude vector, the field :attr:`AMPLITUDE` names; it comes
-    first (see :func:`section_fields`), frequency and phase are keyword-only.
+    first (see :func:`section_fields`), frequency and phase are keyword-only.  A field
+    that is zero at all times (a zero amplitude) is refused: remove the section instead.
     """
 
     AMPLITUDE: ClassVar[str]
     frequency_hz: float = field(default=0.0, kw_only=True)
-    """Frequency f [Hz], >= 0 (0: static field amplitude sin(phase))."""
+    """Frequency f [Hz], >= 0; 0: the static field ``amplitude``."""
     phase_rad: float = field(default=0.0, kw_only=True)
-    """Phase [rad] at t = 0."""
+    """Phase [rad] at t = 0; must be 0 for a static field (where it plays no part)."""
 
     def __post_init__(self) -> None:
         p = _Problems()
-        if p.vector(self.AMPLITUDE, getattr(self, self.AMPLITUDE)):
-            _floatify(self, (), (self.AMPLITUDE,))
-        p.number("frequency_hz", self.frequency_hz, ge=0.0)
-        p.number("phase_rad", self.phase_rad)
+        name = self.AMPLITUDE
+        if p.vector(name, getattr(self, name)):
+            _floatify(self, (), (name,))
+            if not any(getattr(self, name)):
+                p.add(name, "the field is zero at all times; remove the section for no "
+                      f"field, got {list(getattr(self, name))!r}")
+        freq_ok = p.number("frequency_hz", self.frequency_hz, ge=0.0)
+        if (p.number("phase_rad", self.phase_rad) and freq_ok
+                and self.frequency_hz == 0.0 and self.phase_rad != 0.0):
+            p.add("phase_rad", "must be 0 with frequency_hz = 0 (a static field is the "
+                  f"constant amplitude; the phase plays no part), got {self.phase_rad!r}")
         p.raise_if_any()
         _floatify(self, ("frequency_hz", "phase_rad"))
 
 
 @dataclass(frozen=True)
 class ElectricField(_UniformField):
-    """Uniform applied electric field E(t) = amplitude sin(2 pi f t + phase) (Eq. 22)."""
+    """Uniform applied electric field E(t) = amplitude sin(2 pi f t + phase), or E =
+    amplitude for f = 0 (Eq. 22)."""
 
     AMPLITUDE: ClassVar[str] = "amplitude_n_c"
     amplitude_n_c: Vector
@@ -587,7 +635,8 @@ class ElectricField(_UniformField):
 
 @dataclass(frozen=True)
 class MagneticField(_UniformField):
-    """Uniform applied magnetic field B(t) = amplitude sin(2 pi f t + phase) (Eq. 22)."""
+    """Uniform applied magnetic field B(t) = amplitude sin(2 pi f t + phase), or B =
+    amplitude for f = 0 (Eq. 22)."""
 
     AMPLITUDE: ClassVar[str] = "amplitude_t"
     amplitude_t: Vector
@@ -643,8 +692,74 @@ class BodyForce:
 
 
 @dataclass(frozen=True)
+class Gravity:
+    """Gravity on the particles ``[gravity]`` (none without the section).
+
+    With a fluid each particle feels its buoyant weight ``(rho_p - rho_f) V g`` as an
+    external force; the fluid itself feels no net body force from gravity: in a closed
+    box gravity is balanced by a hydrostatic pressure gradient, which is not simulated
+    (the lattice pressure is the dynamic pressure only, and ``rho_f V g`` of that
+    gradient is the buoyancy already in the particle's force).  Without a fluid
+    (DEM-only) the particles feel their full weight ``m g`` (LIGGGHTS ``fix gravity``).
+    A ``[body_force]`` that drives the fluid acts as well, independently.
+    """
+
+    acceleration_m_s2: Vector
+    """Gravitational acceleration g [m s^-2], e.g. ``[0, 0, -9.81]``; not zero."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        if p.vector("acceleration_m_s2", self.acceleration_m_s2):
+            _floatify(self, (), ("acceleration_m_s2",))
+            if not any(self.acceleration_m_s2):
+                p.add("acceleration_m_s2", "is zero; remove the [gravity] section for no "
+                      f"gravity, got {list(self.acceleration_m_s2)!r}")
+        p.raise_if_any()
+
+
+@dataclass(frozen=True)
+class StopWhen:
+    """Conditions that end a run early ``[run.stop_when]``: it stops after the first
+    coupled step at which any given condition holds (checked from ``after_s`` on), with
+    the status ``"condition met: <which> at step N"``
+    (:data:`coupling.run_summary.CONDITION_MET`), which is no failure.  Give at least one
+    of ``gap_below_m`` (with ``wall``) and ``speed_below_m_s``.
+    """
+
+    wall: str | None = None
+    """The wall ``gap_below_m`` measures to, one of the domain's wall names (a box:
+    ``xlo, xhi, ylo, yhi, zlo, zhi`` on the axes with walls; a fracture: ``lower,
+    upper``)."""
+    gap_below_m: float | None = None
+    """Stop once the gap between some particle's surface and ``wall`` is below this [m]
+    (a plane wall: the centre's distance less the radius; a fracture wall: the distance
+    to its triangles less the radius)."""
+    speed_below_m_s: float | None = None
+    """Stop once every particle is slower than this [m/s] (a packing at rest)."""
+    after_s: float = 0.0
+    """Simulated time [s] from which the conditions are checked (a particle released
+    from rest is slower than any threshold at t = 0)."""
+
+    def __post_init__(self) -> None:
+        p = _Problems()
+        p.string("wall", self.wall, optional=True)
+        p.number("gap_below_m", self.gap_below_m, gt=0.0, optional=True)
+        p.number("speed_below_m_s", self.speed_below_m_s, gt=0.0, optional=True)
+        p.number("after_s", self.after_s, ge=0.0)
+        if self.gap_below_m is None and self.speed_below_m_s is None:
+            p.add("", "give at least one condition: gap_below_m (with wall) or "
+                  "speed_below_m_s")
+        if (self.gap_below_m is None) != (self.wall is None):
+            key = "wall" if self.wall is None else "gap_below_m"
+            p.add(key, "wall and gap_below_m go together; give both or neither")
+        p.raise_if_any()
+        _floatify(self, ("gap_below_m", "speed_below_m_s", "after_s"))
+
+
+@dataclass(frozen=True)
 class Run:
-    """Duration: exactly one of ``cycles`` (of the electric field) and ``seconds``."""
+    """Duration: exactly one of ``cycles`` (of the electric field) and ``seconds``; and
+    optionally conditions that end it earlier (``[run.stop_when]``, :class:`StopWhen`)."""
 
     cycles: float | None = None
     """Number of periods 1/f of ``fields.electric``; needs a frequency > 0."""
@@ -653,6 +768,8 @@ class Run:
     max_steps: int = 10_000_000
     """Largest number of coupled steps a run may need; a scene needing more (e.g. tau
     within 1e-9 of 1/2, which makes dt tiny) is refused instead of running for ever."""
+    stop_when: StopWhen | None = None
+    """Conditions that end the run early (:class:`StopWhen`); None: none."""
 
     def __post_init__(self) -> None:
         p = _Problems()
@@ -660,6 +777,9 @@ class Run:
         p.exactly_one("cycles", self.cycles, "seconds", self.seconds)
         p.number("cycles", self.cycles, gt=0.0, optional=True)
         p.number("seconds", self.seconds, gt=0.0, optional=True)
+        if self.stop_when is not None and not isinstance(self.stop_when, StopWhen):
+            p.add("stop_when", f"must be a table [run.stop_when], got "
+                  f"{_show(self.stop_when)}")
         p.raise_if_any()
         _floatify(self, ("cycles", "seconds"))
 
