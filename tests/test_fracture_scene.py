@@ -9,6 +9,7 @@ import tomllib
 import h5py
 import numpy as np
 import pytest
+from golden import golden
 
 from coupling.driver import CoupledSimulation
 from coupling.fracture import (
@@ -72,7 +73,8 @@ def test_scene_domain_is_the_fracture_geometry():
     assert s.domain.origin_m == (0.0, 0.0, float(g.lower_z_m.min()))
     assert s.domain.extent_m[2] == float(g.upper_z_m.max() - g.lower_z_m.min())
     (nz, ny, nx), _ = lattice_frame(g, 1.25e-5)
-    assert s.derived.nodes == (nx, ny, nz) == (80, 80, 46)
+    assert s.derived.nodes == (nx, ny, nz)
+    assert list(s.derived.nodes) == golden("scene.fracture_10.nodes")
     # back again: geometry -> domain -> geometry
     dom = domain_from_geometry(g, wall_material="quartz")
     assert geometry_from_domain(dom) == g
@@ -94,11 +96,15 @@ def test_bundled_fracture_scenes_pass_the_preflight():
     for name, n in (("fracture_10", 86), ("fracture_35", 301)):
         s = bundled_scene(name)
         d = s.derived
-        assert d.nodes == (80, 80, 46)
+        assert list(d.nodes) == golden(f"scene.{name}.nodes")
         assert d.tau == pytest.approx(0.98, rel=1e-12)
-        # the numbers documented in the TOML comments
-        assert d.particle_speed_estimate_m_s == pytest.approx(0.0996, rel=1e-3)
-        assert d.mach_estimate == pytest.approx(0.00345, rel=1e-2)
+        # the estimates quoted in the TOML comments (0.0996 m/s, Mach 0.00345), as the
+        # code computes them (tests/regression/golden_values.json; Python arithmetic of a
+        # closed form: equal to round-off, rel 1e-12)
+        assert d.particle_speed_estimate_m_s == pytest.approx(
+            golden(f"scene.{name}.particle_speed_estimate_m_s"), rel=1e-12)
+        assert d.mach_estimate == pytest.approx(golden(f"scene.{name}.mach_estimate"),
+                                                rel=1e-12)
         assert d.dem_substeps == 4 and d.n_steps == 400_000
         assert s.lattice.remap_tolerance == 0.05
         phi = s.packing.solid_fraction

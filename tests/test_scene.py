@@ -8,6 +8,7 @@ import json
 import math
 
 import pytest
+from golden import golden
 
 from coupling import scene as sc
 from coupling.scene import (
@@ -485,11 +486,12 @@ def test_direct_dataclass_errors():
 def test_neighbor_skin_follows_the_speed_estimate():
     # fracture_35: 0.0996 m/s, dt_DEM 6.25e-8 s -> 2 v dt 100 = 1.25 um, below the floor
     # d / 20 = 5 um of the d = 0.1 mm spheres.  Tolerances: the skins are one or three
-    # float products (rel 1e-15 / 1e-12 is round-off only); the speed estimate is quoted
-    # to three digits in fracture_35.toml (0.0996 m/s), hence rel 1e-3.
+    # float products (rel 1e-15 / 1e-12 is round-off only); the speed estimate is the
+    # stored one (tests/regression/golden_values.json, closed form: rel 1e-12).
     d = sc.bundled_scene("fracture_35").derived
     speed, dt = d.particle_speed_estimate_m_s, d.dem_dt_s
-    assert speed == pytest.approx(0.0996, rel=1e-3) and dt == 6.25e-8
+    assert speed == pytest.approx(golden("scene.fracture_35.particle_speed_estimate_m_s"),
+                                  rel=1e-12) and dt == 6.25e-8
     assert sc.neighbor_skin_m(1e-4, speed, dt) == pytest.approx(0.05 * 1e-4, rel=1e-15)
     # 2 * 1 m/s * 6.25e-8 s * 100 = 12.5 um, between the bounds
     assert sc.neighbor_skin_m(1e-4, 1.0, dt) == pytest.approx(1.25e-5, rel=1e-12)

@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from golden import golden
 
 from coupling.studies import snr
 from coupling.studies.parameters import SHALE
@@ -123,9 +124,11 @@ def test_paper_values_reproduce_the_papers_finding_at_50_hz():
     for method in ("pressure", "impulse"):
         assert snr.paper_snr(0.35, method)[0]["snr_db"] > snr.paper_snr(0.10, method)[0]["snr_db"]
     # Our numbers for the record (lower wall, trimmed pressure, 5 cycles, shale E 30 GPa,
-    # rho 2550): estimate I about -38 dB, estimate II about -10 dB at 50 m for 35 % SVF.
-    assert snr.paper_snr(0.35, "pressure")[0]["snr_db"] == pytest.approx(-38.47, abs=0.01)
-    assert snr.paper_snr(0.35, "impulse")[0]["snr_db"] == pytest.approx(-9.93, abs=0.01)
+    # rho 2550): estimate I about -38 dB, estimate II about -10 dB at 50 m for 35 % SVF, as
+    # stored in tests/regression/golden_values.json (a few float operations: rel 1e-12)
+    for method in ("pressure", "impulse"):
+        assert snr.paper_snr(0.35, method)[0]["snr_db"] == pytest.approx(
+            golden(f"snr.paper_snr.svf35.{method}.50m_db"), rel=1e-12)
 
 
 @pytest.mark.parametrize("frequency_hz", [25.0, 50.0, 75.0])

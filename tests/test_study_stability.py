@@ -8,6 +8,7 @@ import csv
 import math
 
 import pytest
+from golden import golden
 
 from coupling.checks import bench_coupled
 from coupling.scene import scene_from_dict
@@ -29,8 +30,10 @@ def test_preflight_prediction_and_bypass():
     scene = preflight(bad, params(1e-5))
     assert bad.preflight == "refused" and "lattice.mach_limit" in bad.preflight_reason
     assert scene is not None  # Mach estimate 0.76 < 1: runnable with the bypass
-    # the bypass is the only difference: same physics, same steps
-    assert bad.mach_estimate == pytest.approx(0.765, rel=1e-2)
+    # the bypass is the only difference: same physics, same steps; the estimate is the
+    # stored one (tests/regression/golden_values.json; closed form: rel 1e-12)
+    assert bad.mach_estimate == pytest.approx(golden("stability.refused_point.mach_estimate"),
+                                              rel=1e-12)
     hopeless = Point("qE0_f", "qE0_N", 1e-3, "f_hz", 50.0)
     assert preflight(hopeless, params(1e-3)) is None
     assert hopeless.outcome == "not_runnable"
