@@ -19,7 +19,6 @@ from coupling.em import (
     build_cell_list,
     lorentz_force,
     lorentz_force_reference,
-    pair_fields_cells,
     pair_fields_direct,
     pair_fields_direct_serial,
     pair_fields_reference,
@@ -179,7 +178,6 @@ def test_build_cell_list_bins_every_particle_once():
             seen.append(j)
             j = nxt[j]
     assert sorted(seen) == list(range(100))
-    assert pair_fields_cells is not None
 
 
 # ---------------------------------------------------------------------- physics

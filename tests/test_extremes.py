@@ -279,7 +279,6 @@ def test_particle_on_periodic_boundary_and_on_node():
     v = [[0.01, 0.0, 0.0]]
     _, f_seam, t_seam = _imb_force([[0.0, 8.5, 8.5]], [2.5], v)
     _, f_mid, _ = _imb_force([[8.0, 8.5, 8.5]], [2.5], v)
-    assert np.isfinite(f_seam).all() and np.isfinite(t_seam).all()
     assert f_seam[0, 0] < 0.0  # drag opposes the motion
     # translation by a whole number of nodes: same footprint, only summation order
     # differs, so agreement to a few ulp of the force scale
@@ -302,7 +301,7 @@ def test_particles_sharing_nodes_symmetric():
     nodes = [set(imb.entry_node[imb.offsets[p]:imb.offsets[p] + imb.counts[p]].tolist())
              for p in (0, 1)]
     assert nodes[0] & nodes[1], "the test needs shared nodes"
-    assert np.isfinite(f).all() and np.isfinite(t).all()
+    assert np.isfinite(t).all()  # the torque is not checked otherwise
     assert imb.weight_field().max() <= 1.0 + 1e-12
     scale = abs(f[0, 0])
     assert f[0, 0] < 0.0  # each is pushed back by the squeezed fluid

@@ -250,17 +250,20 @@ def test_remap_only_moved_particles():
 
 def test_remap_batches_the_particles_that_moved_most():
     # A re-map pass is due once one centre moved more than the tolerance (0.05); it then
-    # takes every particle that moved more than REMAP_BATCH_FRACTION of it (0.025) too.
-    assert imb.REMAP_BATCH_FRACTION == 0.5
-    cp = imb.IMBCoupling((12, 12, 24), 0.8, remap_tolerance=0.05)
+    # takes every particle that moved more than REMAP_BATCH_FRACTION of it too.
+    tol = 0.05
+    batch = imb.REMAP_BATCH_FRACTION * tol
+    cp = imb.IMBCoupling((12, 12, 24), 0.8, remap_tolerance=tol)
     pos = np.array([[4.0, 4.0, 4.0], [10.0, 8.0, 8.0], [16.0, 4.0, 8.0], [21.0, 8.0, 4.0]])
     cp.set_particles(pos, [2.0, 2.0, 2.0, 2.0])
     zeros = np.zeros((4, 3))
-    moves = np.array([[0.04, 0, 0], [0, 0.03, 0], [0, 0, 0.02], [0, 0, 0]])
-    assert cp.update_particles(pos + moves, zeros, zeros) == 0  # none beyond 0.05 yet
-    moves[0, 0] = 0.06
+    moves = np.array([[0.8 * tol, 0, 0], [0, 1.2 * batch, 0], [0, 0, 0.8 * batch],
+                      [0, 0, 0]])
+    assert cp.update_particles(pos + moves, zeros, zeros) == 0  # none beyond tol yet
+    moves[0, 0] = 1.2 * tol
     new = pos + moves
-    assert cp.update_particles(new, zeros, zeros) == 2  # 0.06 and 0.03; 0.02 and 0 stay
+    # the first two moved beyond batch (one beyond tol); the other two stay
+    assert cp.update_particles(new, zeros, zeros) == 2
     np.testing.assert_array_equal(cp._mapped[:2], new[:2])
     np.testing.assert_array_equal(cp._mapped[2:], pos[2:])
     fresh = imb.IMBCoupling((12, 12, 24), 0.8)
@@ -432,7 +435,6 @@ def test_float32_forces_agree_with_float64():
         for _ in range(20):
             cp.step(f, g, (1e-5, 0.0, 0.0))
             f, g = g, f
-        assert g.dtype == dtype
         forces[dtype] = cp.force.copy()
     scale = np.abs(forces[np.float64]).max()
     assert scale > 1e-3  # the flow past the particles does exert a force

@@ -36,10 +36,7 @@ def test_impulse_cases_exact():
     # force that changes every chunk: exact up to rounding (measured ~1e-14), so
     # 1e-10 (dv.TOL_IMPULSE) catches any lost half step (which would be ~1e-2).
     cases = dv.impulse_cases(nchunks=50, chunk_steps=20)
-    for case in cases:
-        assert case["pass"], case
-    assert dv.TOL_IMPULSE == 1e-10
-    assert cases[0]["rel_error"] < 1e-10 and cases[1]["rel_error"] < 1e-10
+    assert cases[0]["rel_error"] < 1e-10 and cases[1]["rel_error"] < 1e-10, cases
     # the untouched second sphere: exactly zero velocity, spin and displacement
     assert cases[2]["measured"] == 0.0
 

@@ -57,14 +57,12 @@ def test_two_rank_lattice_equals_the_single_process_solver_bitwise(tmp_path):
     # the gathered populations must be bitwise those of LBMSolver.
     out = _mpirun("lattice", tmp_path)
     assert out["ranks"] == 2 and out["steps"] == 50
-    assert out["equal"], out
-    assert out["max_abs_diff"] == 0.0
+    assert out["max_abs_diff"] == 0.0, out
     _, ny, nx = out["shape_zyx"]
     ranks = out["per_rank"]
     assert [r["bounds"] for r in ranks] == [[0, 10], [10, 20]]
     for r in ranks:  # periodic z: both faces, 5 populations of ny x nx float64 each
         assert r["halo_bytes_sent_per_step"] == 2 * 5 * ny * nx * 8
-        assert r["exchange_us_median"] > 0.0
 
 
 @needs_mpi

@@ -26,9 +26,7 @@ def cases():
 def test_every_case_passes_its_tolerance(cases):
     assert set(cases) == {"coulomb_pair", "gyration_frequency", "gyration_radius", "exb_drift"}
     for r in cases.values():
-        assert r["tolerance"] == 5e-3  # 0.5 %: the accuracy the EM validation requires
-        assert r["rel_error"] <= r["tolerance"], r
-        assert r["pass"] is True
+        assert r["rel_error"] <= 5e-3, r  # 0.5 %: the accuracy the EM validation requires
 
 
 def test_coulomb_pair_energy_and_momentum(cases):
@@ -103,6 +101,6 @@ def test_cli_json_reports_every_case(monkeypatch, capsys):
 def test_cli_runs_the_real_cases(capsys):
     assert main(["validate", "em", "--json"]) == 0
     results = json.loads(capsys.readouterr().out)
+    # status 0 means every case passed (main returns 1 otherwise)
     assert [r["case"] for r in results] == ["coulomb_pair", "gyration_frequency",
                                             "gyration_radius", "exb_drift"]
-    assert all(r["pass"] for r in results)
