@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import statistics
 
 import numpy as np
 import pytest
@@ -271,6 +272,16 @@ def test_resident_memory_per_cell():
         assert s.f.ctypes.data % 64 == 0 and s.f_next.ctypes.data % 64 == 0
 
 
+def test_in_place_bound_kernel_updates_every_value():
+    from coupling.checks.bench_lbm import rmw15_in_place
+
+    rng = np.random.default_rng(2)
+    buf = rng.random((15, 3, 4, 5))
+    want = 2.0 * buf
+    rmw15_in_place(buf, 2.0)
+    np.testing.assert_array_equal(buf, want)  # one exact multiplication per value
+
+
 def test_bench_cli_json(capsys):
     from coupling.cli import main
     assert main(["bench", "lbm", "--sizes", "8", "--dtypes", "float64", "--repeats", "2",
@@ -279,8 +290,17 @@ def test_bench_cli_json(capsys):
     assert [r["scheme"] for r in records] == ["two_array", "aa"]  # both schemes by default
     for r in records:
         for key in ("size", "dtype", "scheme", "threads", "mlups", "bound_mlups",
-                    "fraction_of_bound", "bytes_per_cell", "compile_s"):
+                    "fraction_of_bound", "own_bound", "own_bound_mlups",
+                    "fraction_of_own_bound", "bytes_per_cell", "compile_s"):
             assert key in r
-        assert r["mlups"] > 0 and r["bound_mlups"] > 0
+        # each fraction is the median of the per-repeat ratios against its own bound
+        ratios = [m / b for m, b in zip(r["mlups_repeats"], r["own_bound_mlups_repeats"])]
+        assert r["fraction_of_own_bound"] == statistics.median(ratios)
+    two, aa = records
+    # the two-array step moves the copy's traffic: its own bound is the copy bound
+    assert two["own_bound"] == "copy15"
+    assert two["own_bound_mlups_repeats"] == two["bound_mlups_repeats"]
+    # the AA step updates one buffer in place: rated against the in-place pass
+    assert aa["own_bound"] == "rmw15_in_place"
     # float64 populations + the uint8 mask: two buffers, or one for the AA pattern
     assert [r["bytes_per_cell"] for r in records] == [241.0, 121.0]

@@ -1,21 +1,33 @@
-"""``emlbdem bench lbm``: MLUPS of the fused LBM step against the memory-bandwidth bound.
+"""``emlbdem bench lbm``: MLUPS of the fused LBM step against memory-bandwidth bounds.
 
-For each size (a periodic cube), dtype and scheme it times, in the same process, (1)
-:func:`lbm.kernels.copy15`, which only streams 15 arrays in and 15 out per cell between
-two buffers (the bandwidth ceiling of a two-array step), and (2) the solver step.  The
-``"aa"`` scheme (:mod:`lbm.aa`) updates one buffer in place and skips the write-allocate
-reads of a second one, so its ``fraction_of_bound`` may exceed 1.  MLUPS is the
-median over ``--repeats`` repeats (after a warm-up) of million lattice-node updates per
-second; the repeats of the bound and of the step alternate, and ``fraction_of_bound`` is
-the median of the per-repeat ratios (step MLUPS / bound MLUPS of the same repeat).  One
-JSON record per (size, dtype, scheme)::
+For each size (a periodic cube), dtype and scheme it times, in the same process and
+interleaved repeat by repeat, the solver step and two bandwidth bounds:
+
+* the **copy bound** :func:`lbm.kernels.copy15`, which only streams 15 arrays in and 15
+  out per cell between two buffers: the traffic of a two-array step (15 reads, 15 writes
+  and, on write-allocate caches, 15 reads of the destination lines: 45 values per cell);
+* the **in-place bound** :func:`rmw15_in_place`, a read-modify-write of the 15 arrays of
+  one buffer: the traffic of the ``"aa"`` scheme (:mod:`lbm.aa`), which updates one
+  buffer in place (15 reads and 15 writes of lines already read: 30 values per cell,
+  2/3 of the copy's).
+
+Each record rates the step against the common copy bound (``fraction_of_bound``, which
+may exceed 1 for ``"aa"``: it moves less data than the copy) and against the bound of its
+own traffic (``fraction_of_own_bound``: the copy for ``"two_array"``, the in-place pass
+for ``"aa"``).  MLUPS is the median over ``--repeats`` repeats (after a warm-up) of
+million lattice-node updates per second; the fractions are the medians of the per-repeat
+ratios (step MLUPS / bound MLUPS of the same repeat).  One JSON record per (size,
+dtype, scheme)::
 
     size, dtype, scheme, threads, steps_per_repeat, repeats, mlups, mlups_repeats,
-    bound_mlups, fraction_of_bound, bytes_per_cell, compile_s, vector_width_bits
+    bound_mlups, bound_mlups_repeats, fraction_of_bound, own_bound, own_bound_mlups,
+    own_bound_mlups_repeats, fraction_of_own_bound, bytes_per_cell, compile_s,
+    vector_width_bits, threading_layer
 
-``bytes_per_cell`` is the resident population + mask memory per node; ``compile_s`` is
-the first call's time beyond one warm step (numba compilation or loading from the disk
-cache), reported apart from the timings.
+``own_bound`` names the bound of the scheme's traffic (``"copy15"`` or
+``"rmw15_in_place"``).  ``bytes_per_cell`` is the resident population + mask memory per
+node; ``compile_s`` is the first call's time beyond one warm step (numba compilation or
+loading from the disk cache), reported apart from the timings.
 """
 
 from __future__ import annotations
@@ -27,6 +39,7 @@ import time
 
 import numba
 import numpy as np
+from numba import njit, prange
 
 from lbm.kernels import copy15
 from lbm.simd import vector_width
@@ -34,6 +47,30 @@ from lbm.solver import SCHEMES, LBMSolver, aligned_empty
 from lbm.threadlayer import current_layer
 
 _DTYPES = {"float64": np.float64, "float32": np.float32}
+#: The bound of each scheme's own memory traffic (module docstring).
+OWN_BOUND: dict[str, str] = {"two_array": "copy15", "aa": "rmw15_in_place"}
+
+
+@njit(cache=True, parallel=True)
+def rmw15_in_place(buf: np.ndarray, scale: float) -> None:
+    """In-place bound: read, scale and write back 15 arrays per cell of one buffer.
+
+    The loop nest of :func:`lbm.kernels.copy15` (prange over z, x innermost) on a single
+    buffer: 15 reads and 15 writes per cell, the traffic of the ``"aa"`` scheme's step.
+    ``scale`` is a run-time argument (1.0 in the bench) so the compiler cannot drop the
+    stores.
+
+    Parameters
+    ----------
+    buf : array (15, nz, ny, nx), updated in place (``buf *= scale``).
+    scale : factor applied to every value.
+    """
+    nz, ny, nx = buf.shape[1:]
+    for k in prange(nz):
+        for j in range(ny):
+            for i in range(nx):
+                for q in range(15):
+                    buf[q, k, j, i] = buf[q, k, j, i] * scale
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -106,23 +143,34 @@ def run_benchmark(sizes: list[int], dtypes: list[str], schemes: list[str], repea
                         copy15(b[0], b[1])
                         b.reverse()
 
+                def run_in_place(steps: int, b: np.ndarray = bufs[0]) -> None:
+                    for _ in range(steps):
+                        rmw15_in_place(b, 1.0)
+
                 copy15(bufs[0], bufs[1])  # compile / load
-                (_, steps), (bound, mlups) = _time_interleaved(
-                    (run_copy, solver.step), cells, repeats, seconds)
+                rmw15_in_place(bufs[0], 1.0)
+                (_, _, steps), (bound, in_place, mlups) = _time_interleaved(
+                    (run_copy, run_in_place, solver.step), cells, repeats, seconds)
                 solver.check_health()
                 m, b = statistics.median(mlups), statistics.median(bound)
                 fraction = statistics.median(k / c for k, c in zip(mlups, bound))
+                own = bound if OWN_BOUND[scheme] == "copy15" else in_place
+                own_fraction = statistics.median(k / c for k, c in zip(mlups, own))
                 records.append({
                     "size": n, "dtype": dtype_name, "scheme": scheme,
                     "threads": numba.get_num_threads(), "steps_per_repeat": steps,
                     "repeats": repeats, "mlups": m, "mlups_repeats": mlups,
                     "bound_mlups": b, "bound_mlups_repeats": bound,
                     "fraction_of_bound": fraction,
+                    "own_bound": OWN_BOUND[scheme],
+                    "own_bound_mlups": statistics.median(own),
+                    "own_bound_mlups_repeats": own,
+                    "fraction_of_own_bound": own_fraction,
                     "bytes_per_cell": solver.bytes_per_cell, "compile_s": compile_s,
                     "vector_width_bits": vector_width(),
                     "threading_layer": current_layer(),
                 })
-                del solver, bufs, run_copy
+                del solver, bufs, run_copy, run_in_place
     return records
 
 
@@ -145,10 +193,12 @@ def main(args: argparse.Namespace) -> int:
         print(json.dumps(records, indent=1))
     else:
         print(f"{'size':>5} {'dtype':>8} {'scheme':>10} {'thr':>3} {'MLUPS':>8} "
-              f"{'bound':>8} {'frac':>6} {'B/cell':>7} {'compile_s':>9}")
+              f"{'copy':>8} {'frac':>6} {'own bound':>15} {'own':>8} {'frac':>6} "
+              f"{'B/cell':>7} {'compile_s':>9}")
         for r in records:
             print(f"{r['size']:>5} {r['dtype']:>8} {r['scheme']:>10} {r['threads']:>3} "
                   f"{r['mlups']:>8.1f} {r['bound_mlups']:>8.1f} "
-                  f"{r['fraction_of_bound']:>6.3f} {r['bytes_per_cell']:>7.1f} "
-                  f"{r['compile_s']:>9.2f}")
+                  f"{r['fraction_of_bound']:>6.3f} {r['own_bound']:>15} "
+                  f"{r['own_bound_mlups']:>8.1f} {r['fraction_of_own_bound']:>6.3f} "
+                  f"{r['bytes_per_cell']:>7.1f} {r['compile_s']:>9.2f}")
     return 0
