@@ -410,10 +410,13 @@ def mesh_wall_cases(workdir: Path | None = None) -> list[dict[str, Any]]:
 
 
 def all_cases(*, lammps: bool = True) -> list[dict[str, Any]]:
-    """Every DEM case in order (``lammps=False`` leaves out the LAMMPS child)."""
+    """Every DEM case in order (``lammps=False`` leaves out the LAMMPS child, and with it
+    the oblique impacts of :mod:`coupling.checks.oblique`)."""
     cases = impulse_cases() + contact_cases() + binary_identity_cases()
     if lammps:
-        cases += lammps_cases()
+        from coupling.checks.oblique import oblique_cases
+
+        cases += lammps_cases() + oblique_cases()
     cases += resting_load_cases() + mesh_wall_cases()
     return cases
 
@@ -423,7 +426,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``emlbdem validate dem``."""
     parser.add_argument("--json", action="store_true", help="print the cases as JSON")
     parser.add_argument("--no-lammps", action="store_true",
-                        help="leave out the comparison with PyPI LAMMPS")
+                        help="leave out the comparisons with PyPI LAMMPS (head-on and "
+                             "oblique impacts)")
 
 
 def _table(cases: Sequence[dict[str, Any]]) -> str:

@@ -179,11 +179,46 @@ def _run_lammps(deck: Path, variables: dict[str, float], nsteps: int, pair: bool
     return contact_metrics(t, delta, force, vn)
 
 
+def _run_lammps_oblique(spec: dict) -> list[dict[str, list]]:
+    """The oblique impacts of ``spec`` (:func:`coupling.checks.oblique.lammps_oblique`):
+    final velocities and angular velocities of every sphere, in id order."""
+    from lammps import lammps  # only in the child process
+
+    out = []
+    for kind, speed, tangential, damping in spec["impacts"]:
+        variables = {**spec["material"], "speed_m_s": speed,
+                     "tangential_speed_m_s": tangential,
+                     "tangential_damping_ratio": spec["damping_ratio"] if damping else 0.0}
+        args = ["-screen", "none", "-log", "none", "-nocite"]
+        for name, value in variables.items():
+            args += ["-var", name, format(float(value), ".17g")]
+        lmp = lammps(cmdargs=args)
+        try:
+            lmp.file(spec["decks"][kind])
+            lmp.command(f"run {int(spec['steps'])}")
+            n = lmp.get_natoms()
+            order = np.argsort(lmp.numpy.extract_atom("id")[:n])
+            out.append({"velocity_m_s": lmp.numpy.extract_atom("v")[:n][order].tolist(),
+                        "omega_rad_s": lmp.numpy.extract_atom("omega")[:n][order].tolist()})
+        finally:
+            lmp.close()
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run both LAMMPS impacts; print ``{"wall": {...}, "pair": {...}}`` as JSON.
 
-    Every numeric option is required so that the caller states the exact case.
+    Every numeric option is required so that the caller states the exact case.  With
+    ``oblique SPEC`` (SPEC a JSON object, :func:`coupling.checks.oblique.lammps_oblique`)
+    it runs the oblique impacts instead and prints their final states as a JSON list.
     """
+    args = sys.argv[1:] if argv is None else list(argv)
+    if args[:1] == ["oblique"]:
+        if len(args) != 2:
+            raise SystemExit("usage: python -m coupling.checks.lammps oblique SPEC_JSON")
+        json.dump(_run_lammps_oblique(json.loads(args[1])), sys.stdout)
+        sys.stdout.write("\n")
+        return 0
     p = argparse.ArgumentParser(prog="python -m coupling.checks.lammps",
                                 description="Head-on Hertz impacts in PyPI LAMMPS (JSON)")
     for name in ("youngs_modulus_pa", "poisson_ratio", "restitution", "particle_diameter_m",
@@ -192,7 +227,7 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--" + name.replace("_", "-"), type=float, required=True)
     p.add_argument("--nsteps", type=int, required=True)
     p.add_argument("--json", action="store_true", help="print JSON (the only format)")
-    a = p.parse_args(argv)
+    a = p.parse_args(args)
     for k, v in vars(a).items():
         if isinstance(v, float) and not math.isfinite(v):
             p.error(f"--{k} must be finite, got {v}")
