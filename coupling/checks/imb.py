@@ -65,6 +65,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from lbm.analytic import zick_homsy_drag_factor
+from lbm.arguments import choice
 from lbm.equilibrium import equilibrium
 from lbm.imb import OPERATORS, WEIGHTINGS, IMBCoupling
 from lbm.lattice import C
@@ -104,7 +105,7 @@ def drag_array_case(phi: float, a_over_dx: float, weighting: str = "noble_torczy
                     offset: Sequence[float] = (0.0, 0.0, 0.0), subcells: int = 8,
                     reynolds_velocity: float = 1e-4, tol: float = 1e-5,
                     balance_tol: float = 1e-4, check_every: int = 100,
-                    max_steps: int = 400_000) -> dict:
+                    max_steps: int = 400_000, precision: str = "float64") -> dict:
     """Steady drag factor K of a simple cubic array (one sphere per periodic cell).
 
     Parameters
@@ -123,13 +124,17 @@ def drag_array_case(phi: float, a_over_dx: float, weighting: str = "noble_torczy
         (the mean-flow mode, see the module docstring: the remaining relative change of
         U is about this imbalance, so 1e-4 leaves < 0.01 % in K).
     max_steps : give up (``converged`` False) after this many steps.
+    precision : population dtype, ``"float64"`` or ``"float32"`` (the IMB stores the
+        populations in it and computes in float64; the momentum sums here are float64).
 
     Returns
     -------
-    dict with phi, a_over_dx (actual), L, weighting, operator, tau, K, K_ref,
-    rel_error, steps, converged, force_balance (F_IMB / (G sum (1 - B)) - 1), seconds.
+    dict with phi, a_over_dx (actual), a_target, L, weighting, operator, subcells, tau,
+    precision, K, K_ref, rel_error, steps, converged, force_balance
+    (F_IMB / (G sum (1 - B)) - 1), seconds.
     """
     k_ref = zick_homsy_drag_factor(phi)
+    dtype = np.dtype(choice("precision", precision, ("float64", "float32")))
     if weighting not in DEFAULT_TAU:
         raise ValueError(f"weighting must be one of {list(WEIGHTINGS)}; got {weighting!r}")
     tau = DEFAULT_TAU[weighting] if tau is None else float(tau)
@@ -138,7 +143,8 @@ def drag_array_case(phi: float, a_over_dx: float, weighting: str = "noble_torczy
     n = max(round(a_over_dx * (4.0 * math.pi / (3.0 * phi)) ** (1.0 / 3.0)), 3)
     a = n * (3.0 * phi / (4.0 * math.pi)) ** (1.0 / 3.0)
     shape = (n, n, n)
-    cp = IMBCoupling(shape, tau, weighting=weighting, operator=operator, subcells=subcells)
+    cp = IMBCoupling(shape, tau, weighting=weighting, operator=operator, subcells=subcells,
+                     dtype=dtype)
     centre = np.full(3, 0.5 * n) + np.asarray(offset, dtype=float)
     cp.set_particles(centre[None, :], [a])
     mu = (tau - 0.5) / 3.0
@@ -149,7 +155,7 @@ def drag_array_case(phi: float, a_over_dx: float, weighting: str = "noble_torczy
     # the transient of the mean-flow mode gets shorter, the steady state is unique
     u0 = np.zeros((3, *shape))
     u0[0] = reynolds_velocity * n**3 / fluid_weight * (1.0 - cp.weight_field())
-    f = equilibrium(np.ones(shape), u0)
+    f = equilibrium(np.ones(shape), u0).astype(dtype)
     f2 = np.empty_like(f)
     cx = C[:, 0].astype(float)
     t0 = time.perf_counter()
@@ -163,7 +169,8 @@ def drag_array_case(phi: float, a_over_dx: float, weighting: str = "noble_torczy
             cp.step(f, f2, accel)
             f, f2 = f2, f
         steps += check_every
-        u_sup = float(np.tensordot(cx, f, axes=(0, 0)).sum() / f.sum())
+        u_sup = float(np.tensordot(cx, f.astype(np.float64), axes=(0, 0)).sum()
+                      / f.sum(dtype=np.float64))
         # F_ZH = beta L^3 with beta = G, from the measured force (module docstring)
         f_zh = cp.force[0, 0] * n**3 / fluid_weight
         k_val = f_zh / (6.0 * math.pi * mu * a * u_sup)
@@ -178,11 +185,76 @@ def drag_array_case(phi: float, a_over_dx: float, weighting: str = "noble_torczy
             break
     return {
         "phi": phi, "a_over_dx": a, "a_target": a_over_dx, "L": n, "weighting": weighting,
-        "operator": operator, "tau": tau, "K": float(k_val), "K_ref": k_ref,
+        "operator": operator, "subcells": subcells, "tau": tau, "precision": dtype.name, "K": float(k_val),
+        "K_ref": k_ref,
         "rel_error": float((k_val - k_ref) / k_ref), "steps": steps, "converged": converged,
         "force_balance": float(cp.force[0, 0] / (g * fluid_weight) - 1.0),
         "seconds": time.perf_counter() - t0,
     }
+
+
+def shipped_settings() -> list[dict]:
+    """The IMB settings the bundled scenes run, one entry per distinct setting.
+
+    For every bundled scene with a lattice and particles (explicit or packed): tau, a/dx
+    (the smallest radius over dx), weighting, operator and sub-cells per edge.  Scenes that
+    share all of them form one entry (``scenes`` lists their names).
+    """
+    from coupling.scene import bundled_scene, bundled_scene_names
+
+    entries: dict[tuple, dict] = {}
+    for name in bundled_scene_names():
+        s = bundled_scene(name)
+        if s.lattice is None or not s.fluid.enabled:
+            continue
+        if s.particles:
+            diameter = min(p.diameter_m for p in s.particles)
+        elif s.packing is not None and s.packing.diameter_m is not None:
+            diameter = s.packing.diameter_m
+        else:
+            continue
+        lat = s.lattice
+        weighting = {"eps": "epsilon"}.get(lat.imb_weighting, lat.imb_weighting)
+        key = (round(s.derived.tau, 12), round(0.5 * diameter / lat.dx_m, 12), weighting,
+               lat.solid_operator, lat.subcell_resolution)
+        entry = entries.setdefault(key, {
+            "scenes": [], "tau": key[0], "a_over_dx": key[1], "weighting": weighting,
+            "operator": lat.solid_operator, "subcells": lat.subcell_resolution})
+        entry["scenes"].append(name)
+    return sorted(entries.values(), key=lambda e: (e["tau"], e["a_over_dx"]))
+
+
+def shipped_rows(phis: Sequence[float], radii: Sequence[float], *, tol: float = 1e-5,
+                 settings: Sequence[dict] | None = None) -> list[dict]:
+    """Zick & Homsy at the settings of the bundled scenes (:func:`shipped_settings`).
+
+    For each setting: the table at the scenes' tau over ``radii`` and the scenes' a/dx,
+    and, beside it, the error at that a/dx with the weighting's :data:`DEFAULT_TAU` (the
+    tau at which the table converges monotonically), both with the scenes' operator and
+    sub-cells.
+
+    Returns
+    -------
+    list of dicts: the setting's fields plus ``rows`` (drag_array_case results at the
+    scenes' tau), ``default_tau_rows`` (at the default tau, a/dx of the scenes) and
+    ``error_at_shipped`` / ``default_tau_error_at_shipped``: phi -> rel_error at the
+    scenes' a/dx.
+    """
+    out = []
+    for st in shipped_settings() if settings is None else settings:
+        a_ship = st["a_over_dx"]
+        targets = sorted({*map(float, radii), a_ship})
+        kw = {"operator": st["operator"], "subcells": st["subcells"], "tol": tol}
+        rows = [drag_array_case(phi, a, st["weighting"], tau=st["tau"], **kw)
+                for phi in phis for a in targets]
+        base = [drag_array_case(phi, a_ship, st["weighting"], **kw) for phi in phis]
+        out.append({**st, "rows": rows, "default_tau": DEFAULT_TAU[st["weighting"]],
+                    "default_tau_rows": base,
+                    "error_at_shipped": {str(r["phi"]): r["rel_error"] for r in rows
+                                         if r["a_target"] == a_ship},
+                    "default_tau_error_at_shipped": {str(r["phi"]): r["rel_error"]
+                                                     for r in base}})
+    return out
 
 
 def _floats(text: str) -> list[float]:
@@ -206,6 +278,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--subcells", type=int, default=8)
     parser.add_argument("--tol", type=float, default=1e-5,
                         help="relative change of K per 100 steps that counts as steady")
+    parser.add_argument("--no-shipped", action="store_true",
+                        help="leave out the table at the tau and a/dx of the bundled scenes")
 
 
 def main(args: argparse.Namespace) -> int:
@@ -226,9 +300,23 @@ def main(args: argparse.Namespace) -> int:
                           f" err={100 * row['rel_error']:+7.2f}% steps={row['steps']}",
                           flush=True)
     summary = acceptance(rows)
+    shipped = [] if args.no_shipped else shipped_rows(args.phi, args.radii, tol=args.tol)
+    if not args.json:
+        for st in shipped:
+            print(f"shipped tau = {st['tau']:g}, a/dx = {st['a_over_dx']:g} "
+                  f"({', '.join(st['scenes'])}; {st['weighting']}, {st['operator']}, "
+                  f"{st['subcells']} sub-cells):")
+            for r in st["rows"]:
+                print(f"  phi={r['phi']:<6} a/dx={r['a_over_dx']:6.3f} "
+                      f"err={100 * r['rel_error']:+7.2f}%")
+            for phi, err in st["error_at_shipped"].items():
+                print(f"  phi={phi:<6} at a/dx = {st['a_over_dx']:g}: {100 * err:+.2f}% at "
+                      f"tau {st['tau']:g}, {100 * st['default_tau_error_at_shipped'][phi]:+.2f}"
+                      f"% at the default tau {st['default_tau']:g}")
     if args.json:
         print(json.dumps({"reference": "Zick & Homsy (1982), J. Fluid Mech. 115:13, Table 2",
-                          "rows": rows, "acceptance": summary}, indent=1))
+                          "rows": rows, "acceptance": summary, "shipped": shipped},
+                         indent=1))
     else:
         for item in summary:
             print(f"phi={item['phi']:<6} {item['weighting']:17s} |err| at a/dx="

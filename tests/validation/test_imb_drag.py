@@ -10,8 +10,35 @@ import itertools
 import numpy as np
 import pytest
 
-from coupling.checks.imb import PHIS, RADII, drag_array_case
+from coupling.checks.imb import PHIS, RADII, drag_array_case, shipped_settings
 from lbm.imb import WEIGHTINGS
+
+#: |error of K| bounds at a/dx = 2, 3, 4 of the fast subset (phi = 0.216, default tau):
+#: the measured |error| (-53.2, -28.6, -15.5 % for B = eps at tau 1.15; -42.3, -20.8,
+#: -10.4 % for NT at tau 0.7) plus 2 points.  The runs are deterministic, so the margin
+#: only allows a kernel change that moves K by < 2 % of K_ref.
+FAST_BOUNDS = {"epsilon": (0.553, 0.307, 0.175), "noble_torczynski": (0.444, 0.228, 0.124)}
+
+#: Zick & Homsy at the tau and a/dx the bundled scenes run (NT, NBB, 4 sub-cells per
+#: edge; emlbdem validate imb, "shipped" rows), measured signed errors at a/dx = 2, 3, 4,
+#: 5, 6 (target radii):
+#:
+#: * tau 0.98 (fracture_10, fracture_35; a/dx = 4): phi 0.216: -58.5, -36.3, -23.3,
+#:   -17.2, -11.9 %; phi 0.125: -51.5, -24.7, -16.4, -11.6, -8.0 % (from below, falling).
+#:   At the tau 0.7 of the monotone table the same a/dx = 4 gives -10.4 / -6.9 %: the
+#:   fracture scenes' drag is 2-3x further off.
+#: * tau 0.62 (default, five_particles; a/dx = 5): phi 0.216: -30.2, -14.8, -7.1, -2.9,
+#:   -1.2 %; phi 0.125: -30.5, -6.1, -3.3, -1.7, +0.03 % -- the sign changes between 5
+#:   and 6, so each resolution gets its own |error| bound, not a monotone fall.
+#:
+#: Bounds: the measured |error| plus 2 points (deterministic runs, as FAST_BOUNDS).
+SHIPPED_BOUNDS: dict[tuple[float, float], tuple[float, ...]] = {
+    (0.98, 0.216): (0.606, 0.383, 0.253, 0.193, 0.139),
+    (0.98, 0.125): (0.535, 0.268, 0.185, 0.137, 0.100),
+    (0.62, 0.216): (0.322, 0.168, 0.091, 0.049, 0.032),
+    (0.62, 0.125): (0.325, 0.082, 0.053, 0.037, 0.021),
+}
+SHIPPED_RADII = (2.0, 3.0, 4.0, 5.0, 6.0)
 
 
 @pytest.mark.parametrize("weighting", WEIGHTINGS)
@@ -19,6 +46,8 @@ def test_drag_converges_with_resolution_dense_array(weighting):
     """Fast subset: phi = 0.216 (smallest cells), a/dx = 2, 3, 4."""
     rows = [drag_array_case(0.216, a, weighting) for a in (2.0, 3.0, 4.0)]
     errors = [abs(r["rel_error"]) for r in rows]
+    # every K is a steady state: K stationary and the momentum balance F = G sum (1 - B)
+    # to balance_tol = 1e-4 (the mean-flow mode)
     assert all(r["converged"] for r in rows)
     # the discretisation error must fall as the sphere is resolved better, from below at
     # the default tau (coupling.checks.imb.DEFAULT_TAU)
@@ -29,10 +58,27 @@ def test_drag_converges_with_resolution_dense_array(weighting):
     # (eps, tau 1.15), -42 -> -10.4 % (NT, tau 0.7), observed orders 1.8 and 2.0.  The
     # accuracy claim (3 % at a/dx = 8) is the full table's.
     assert errors[2] <= 0.5 * errors[0]
-    for r in rows:
-        # at steady state the particle force balances the body force on the fluid; the
-        # run only stops once the imbalance is below balance_tol = 1e-4 (mean-flow mode)
-        assert abs(r["force_balance"]) < 1e-4
+    # ... and each error within its measured bound (FAST_BOUNDS)
+    assert all(e <= b for e, b in zip(errors, FAST_BOUNDS[weighting], strict=True)), errors
+
+
+def test_shipped_settings_are_the_bundled_scenes():
+    got = {(s["tau"], s["a_over_dx"]): s for s in shipped_settings()}
+    assert set(got) == {(0.98, 4.0), (0.62, 5.0)}
+    assert got[(0.98, 4.0)]["scenes"] == ["fracture_10", "fracture_35"]
+    assert got[(0.62, 5.0)]["scenes"] == ["default", "five_particles"]
+    assert {(s["weighting"], s["operator"], s["subcells"]) for s in got.values()} == {
+        ("noble_torczynski", "nbb", 4)}
+
+
+@pytest.mark.parametrize("tau, phi", sorted(SHIPPED_BOUNDS))
+def test_drag_at_the_shipped_tau(tau, phi):
+    """|error of K| at the scenes' tau within its bound at each a/dx (SHIPPED_BOUNDS)."""
+    rows = [drag_array_case(phi, a, "noble_torczynski", tau=tau, subcells=4)
+            for a in SHIPPED_RADII]
+    assert all(r["converged"] for r in rows)
+    errors = [abs(r["rel_error"]) for r in rows]
+    assert all(e <= b for e, b in zip(errors, SHIPPED_BOUNDS[(tau, phi)], strict=True)), errors
 
 
 @pytest.mark.parametrize("weighting", WEIGHTINGS)
@@ -56,12 +102,10 @@ def test_zick_homsy_full_table(phi, weighting):
     """
     rows = [drag_array_case(phi, a, weighting) for a in RADII]
     errors = [abs(r["rel_error"]) for r in rows]
-    # every K is a steady state: K stationary and the fluid no longer accelerating
+    # every K is a steady state: K stationary and the fluid no longer accelerating (the
+    # run stops only once the momentum imbalance, about the remaining relative change of
+    # U, is below 1e-4, so K is steady to < 0.01 %)
     assert all(r["converged"] for r in rows)
-    for r in rows:
-        # the remaining relative change of U is about the momentum imbalance (mean-flow
-        # mode); the run stops below 1e-4 of it, so K is steady to < 0.01 %
-        assert abs(r["force_balance"]) < 1e-4
     # the error falls monotonically with resolution (the issue's convergence requirement,
     # strict: no tolerance) ...
     assert all(e1 > e2 for e1, e2 in itertools.pairwise(errors)), errors
@@ -74,7 +118,7 @@ def test_validate_imb_json_output(capsys):
     import argparse
     import json
 
-    from lbm import imb_validation
+    from coupling.checks import imb as imb_validation
     from lbm.analytic import zick_homsy_drag_factor
 
     parser = argparse.ArgumentParser()
@@ -90,3 +134,17 @@ def test_validate_imb_json_output(capsys):
     assert item["weighting"] == "noble_torczynski" and isinstance(item["within_3_percent"], bool)
     # the a/dx = 2 -> 3 errors of this series (-42 %, -21 % at tau 0.7) fall
     assert item["falls_with_resolution"] is True
+    # the shipped tau values, at the requested radii and the scenes' own a/dx, with the
+    # error at the default tau beside them (SHIPPED_BOUNDS has the measured numbers)
+    shipped = {st["tau"]: st for st in out["shipped"]}
+    assert set(shipped) == {0.62, 0.98}
+    for tau, a_ship in ((0.62, 5.0), (0.98, 4.0)):
+        st = shipped[tau]
+        assert st["a_over_dx"] == a_ship and st["default_tau"] == 0.7
+        assert sorted({r["a_target"] for r in st["rows"]}) == sorted({2.0, 3.0, a_ship})
+        assert all(r["tau"] == tau and r["subcells"] == 4 for r in st["rows"])
+        err = st["error_at_shipped"]["0.216"]
+        assert abs(err) <= SHIPPED_BOUNDS[(tau, 0.216)][SHIPPED_RADII.index(a_ship)]
+        (base,) = st["default_tau_rows"]
+        assert base["tau"] == 0.7 and base["a_target"] == a_ship
+        assert st["default_tau_error_at_shipped"]["0.216"] == base["rel_error"]
