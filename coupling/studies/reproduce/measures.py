@@ -64,14 +64,20 @@ def oscillation_measures(scene: Any, results_h5: str | os.PathLike[str]) -> dict
     linear drift, which absorbs the slowly decaying start-up drift).  Wall contact: any
     nonzero wall force in the run, or a particle surface reaching a wall.
 
+    The spread of a cluster is the rms distance of the particles from their centroid; its
+    change over the run (the mean over the fit window against the scene's start, relative)
+    is what Coulomb repulsion between the particles changes (finding (i)).
+
     Returns
     -------
     dict
         ``displacement_amplitude_m``, ``velocity_amplitude_m_s`` (means over particles),
         ``*_per_particle`` lists, ``fit_residual_rel`` (largest), ``wall_contact`` (bool),
         ``max_wall_force_n``, ``min_wall_gap_m``, ``analytic_displacement_m``,
-        ``analytic_velocity_m_s`` (single free sphere, unbounded fluid) and
-        ``force_amplitude_n`` = |q| |E0|.
+        ``analytic_velocity_m_s`` (single free sphere, unbounded fluid),
+        ``force_amplitude_n`` = |q| |E0|, and with several particles
+        ``cluster_spread_start_m``, ``cluster_spread_end_m`` and ``spread_change_rel``
+        (None for one particle).
     """
     from coupling.output import open_results
 
@@ -104,6 +110,12 @@ def oscillation_measures(scene: Any, results_h5: str | os.PathLike[str]) -> dict
     min_gap = float(gaps.min())
     x_an, u_an = _analytic(scene)
     pt = scene.particles[0]
+    spread0 = spread1 = change = None
+    if pos.shape[1] > 1:
+        start = np.array([p.position_m for p in scene.particles])
+        spread0 = _spread(start[None])[0]
+        spread1 = float(np.mean(_spread(pos[sel])))
+        change = spread1 / spread0 - 1.0
     return {
         "displacement_amplitude_m": float(np.mean(disp)),
         "velocity_amplitude_m_s": float(np.mean(velo)),
@@ -116,7 +128,17 @@ def oscillation_measures(scene: Any, results_h5: str | os.PathLike[str]) -> dict
         "analytic_displacement_m": x_an,
         "analytic_velocity_m_s": u_an,
         "force_amplitude_n": abs(pt.charge_c) * float(np.linalg.norm(e)),
+        "cluster_spread_start_m": spread0,
+        "cluster_spread_end_m": spread1,
+        "spread_change_rel": change,
     }
+
+
+def _spread(positions: np.ndarray) -> np.ndarray:
+    """Rms distance of the particles from their centroid [m], per record; positions
+    (n_records, n_particles, 3) [m]."""
+    rel = positions - positions.mean(axis=1, keepdims=True)
+    return np.sqrt((rel * rel).sum(axis=2).mean(axis=1))
 
 
 def wall_measures(scene: Any, results_h5: str | os.PathLike[str]) -> dict[str, Any]:
