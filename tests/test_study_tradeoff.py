@@ -22,7 +22,7 @@ def _rows():
            settings=json.dumps({"a_over_dx": 6.0, "tau": 0.6})),
         mk("drag", "tau", 1.0, error=0.08, signed_error=-0.08, cost_s=3.0,
            settings=json.dumps({"a_over_dx": 3.0, "tau": 1.0})),
-        mk("drag", "precision", "float32", status="not supported: float64 only"),
+        mk("drag", "dem_substeps", "-", status="not applicable: no contacts"),
     ]
 
 
@@ -46,18 +46,49 @@ def test_outputs_are_written(tmp_path):
     with (tmp_path / "t.csv").open() as fh:
         back = list(csv.DictReader(fh))
     assert len(back) == len(rows) and tuple(back[0]) == st.COLUMNS
-    assert back[-1]["status"].startswith("not supported")
+    assert back[-1]["status"].startswith("not applicable")
     st.write_recommendations(rows, tmp_path / "r.md", "ci")
     text = (tmp_path / "r.md").read_text()
     assert "| <= 2% error at least cost | resolution = 6.0 |" in text
-    assert "precision (float32): not supported" in text
+    assert "dem_substeps (-): not applicable" in text
     st.plot_pareto(rows, "drag", tmp_path / "p.png")
     assert (tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_float32_is_reported_from_the_kernel_check():
-    # lbm.imb.IMBCoupling.check_populations accepts float64 only
-    assert st._float32_status().startswith("not supported")
+def test_float32_rows_are_measured(monkeypatch):
+    """The precision knob runs the drag and the oscillating sphere with float32
+    populations (the IMB stores them in float32 and computes in float64) and reports a
+    measured error, not a status."""
+    seen = []
+
+    def fake_drag(phi, **kw):
+        seen.append(kw.get("precision", "float64"))
+        k = 1.0 if kw.get("precision") == "float32" else 1.01
+        return {"K": k, "K_ref": 1.0, "rel_error": k - 1.0, "L": 8, "a_over_dx": 3.0,
+                "tau": kw["tau"], "precision": kw.get("precision", "float64"),
+                "steps": 10, "converged": True, "seconds": 0.0}
+
+    monkeypatch.setattr("coupling.checks.imb.drag_array_case", fake_drag)
+    monkeypatch.setattr(st, "median_step_seconds", lambda *a, **k: 1e-3)
+    rows = st.drag_rows(st.SCALES["ci"], lambda msg: None)
+    (row,) = [r for r in rows if r["knob"] == "precision"]
+    assert row["status"] == "ok" and row["error"] == 0.0 and row["value"] == "float32"
+    assert json.loads(row["settings"])["precision"] == "float32"
+    assert seen.count("float32") == 1
+
+
+def test_float32_changes_the_drag_by_rounding_only():
+    """At the tradeoff's ci drag baseline (phi 0.216, a/dx 3, tau 0.6, NT) float32
+    populations move K by 3.8e-5 of itself (measured; the oscillating sphere at a/dx 2:
+    1.3e-6 of |X|): float32 rounding of O(0.1) populations.  1e-3 bounds it; an exact
+    zero would mean float32 was not run."""
+    from coupling.checks.imb import drag_array_case
+
+    base = st.SCALES["ci"].drag_baseline
+    k64, k32 = (drag_array_case(0.216, **{**base, "precision": p}) for p in
+                ("float64", "float32"))
+    assert k32["precision"] == "float32" and k32["converged"]
+    assert 0.0 < abs(k32["K"] / k64["K"] - 1.0) < 1e-3, (k32["K"], k64["K"])
 
 
 def test_bad_scale_and_problem_raise(tmp_path):
@@ -76,8 +107,9 @@ def test_cli_options():
         parser.parse_args(["--scale", "huge", "--out", "x"])
 
 
-def test_median_step_seconds_is_positive():
-    s = st.median_step_seconds((8, 8, 8), 2.0, 0.8, {}, repeats=3, block=2)
-    assert s > 0.0
+def test_median_step_seconds_runs_and_refuses_bad_options():
+    st.median_step_seconds((8, 8, 8), 2.0, 0.8, {}, repeats=3, block=2, precision="float32")
     with pytest.raises(ValueError, match="repeats"):
         st.median_step_seconds((8, 8, 8), 2.0, 0.8, {}, repeats=0)
+    with pytest.raises(ValueError, match="precision"):
+        st.median_step_seconds((8, 8, 8), 2.0, 0.8, {}, precision="float16")

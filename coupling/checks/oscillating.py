@@ -100,6 +100,8 @@ _CS = 1.0 / math.sqrt(3.0)
 
 #: How the momentum of the fluid inside the sphere is given back to it (module docstring).
 INTERIOR_MODELS: tuple[str, ...] = ("measured", "sphere", "weights", "none")
+#: Population dtypes of :attr:`OscillatingSphereCase.precision`.
+PRECISIONS: tuple[str, ...] = ("float64", "float32")
 
 
 @dataclass(frozen=True)
@@ -140,6 +142,7 @@ class OscillatingSphereCase:
     subcells: int = 8
     force_interval: int = 1
     interior: str = "measured"
+    precision: str = "float64"
 
     def __post_init__(self) -> None:
         real("radius", self.radius, gt=0.5)
@@ -163,6 +166,7 @@ class OscillatingSphereCase:
         integer("subcells", self.subcells, ge=1)
         integer("force_interval", self.force_interval, ge=1)
         choice("interior", self.interior, INTERIOR_MODELS)
+        choice("precision", self.precision, PRECISIONS)
         side = self.box_nodes
         if side < math.ceil(2.0 * self.radius) + 3:
             raise ValueError(f"box_over_radius: the box of {side} nodes is too small for a "
@@ -292,7 +296,7 @@ class OscillatingSphereResult:
 def _interior_momentum(f: np.ndarray, imb: IMBCoupling) -> float:
     """x momentum of the fluid the particle carries, ``sum_n B_n sum_q c_qx f_q(n)``."""
     nodes = imb.cov_node[:imb.n_cov]
-    flat = f.reshape(f.shape[0], -1)[:, nodes]
+    flat = f.reshape(f.shape[0], -1)[:, nodes].astype(np.float64)
     return float(imb.cov_bsum[:imb.n_cov] @ (_CX @ flat))
 
 
@@ -321,11 +325,12 @@ def run_oscillating_sphere(case: OscillatingSphereCase) -> OscillatingSphereResu
     shape = (n, n, n)
     a = float(case.radius)
     omega = case.omega
-    f = equilibrium(np.ones(shape), np.zeros((3,) + shape))  # fluid at rest
+    dtype = np.dtype(case.precision)
+    f = equilibrium(np.ones(shape), np.zeros((3,) + shape)).astype(dtype)  # fluid at rest
     f_next = np.empty_like(f)
     imb = IMBCoupling(shape, case.tau, periodic=(True, True, True), weighting=case.weighting,
                       operator=case.operator, solid_fraction=case.solid_fraction,
-                      subcells=case.subcells)
+                      subcells=case.subcells, dtype=dtype)
     centre = np.full((1, 3), 0.5 * n)
     pos = centre.copy()
     vel = np.zeros((1, 3))

@@ -18,9 +18,9 @@ Knobs (varied one at a time from each problem's baseline)
 ``resolution`` (a/dx), ``tau``, ``weighting`` (Eq. 15 ``epsilon`` vs Eq. 16
 ``noble_torczynski``), ``operator`` (NBB Eq. 17, SP Eq. 18, HBB Eq. 19), ``solid_fraction``
 (sub-cell sampling with 1, 2, 4, 8 points per edge, or the ``distance`` estimate),
-``precision`` (float32 vs float64), ``dem_substeps``, ``youngs_modulus`` and
-``em_interval``.  A knob a problem cannot vary gets a row whose ``status`` says
-``not supported`` or ``not applicable`` and why, never a made-up number.
+``precision`` (float32 populations against the float64 baseline), ``dem_substeps``,
+``youngs_modulus`` and ``em_interval``.  A knob a problem cannot vary gets a row whose
+``status`` says ``not supported`` or ``not applicable`` and why, never a made-up number.
 
 Cost
 ----
@@ -138,7 +138,8 @@ SCALES: dict[str, Scale] = {
 
 def median_step_seconds(shape: tuple[int, int, int], radius: float, tau: float,
                         imb_options: dict[str, Any], *, repeats: int = 5,
-                        block: int = 10, moving: bool = True) -> float:
+                        block: int = 10, moving: bool = True,
+                        precision: str = "float64") -> float:
     """Median wall time (s) of one IMB coupled step on a lattice with one sphere.
 
     One step is :meth:`lbm.imb.IMBCoupling.update_particles` (re-mapping a sphere that
@@ -155,17 +156,19 @@ def median_step_seconds(shape: tuple[int, int, int], radius: float, tau: float,
     repeats, block : timing blocks and steps per block (each >= 1).
     moving : re-map the sphere every step (the oscillating sphere) or keep it fixed
         (the drag array).
+    precision : population dtype, ``"float64"`` or ``"float32"``.
     """
     from lbm.equilibrium import equilibrium
     from lbm.imb import IMBCoupling
 
     integer("repeats", repeats, ge=1)
     integer("block", block, ge=1)
-    cp = IMBCoupling(shape, tau, **imb_options)
+    dtype = np.dtype(choice("precision", precision, ("float64", "float32")))
+    cp = IMBCoupling(shape, tau, dtype=dtype, **imb_options)
     centre = np.array([[0.5 * n for n in shape[::-1]]], dtype=float)
     zeros = np.zeros((1, 3))
     cp.set_particles(centre, [radius])
-    f = equilibrium(np.ones(shape), np.zeros((3, *shape)))
+    f = equilibrium(np.ones(shape), np.zeros((3, *shape))).astype(dtype)
     g = np.empty_like(f)
     times = []
     s = 0
@@ -192,19 +195,6 @@ def _row(problem: str, knob: str, value: object, **kw: Any) -> dict[str, Any]:
     return row
 
 
-def _float32_status() -> str:
-    """Whether the IMB kernels take float32 populations (asked of the kernel's own check)."""
-    from lbm.imb import IMBCoupling
-
-    cp = IMBCoupling((4, 4, 4), 0.8)
-    f = np.zeros((15, 4, 4, 4), dtype=np.float32)
-    try:
-        cp.check_populations(f)
-    except (TypeError, ValueError) as exc:
-        return f"not supported: {exc} (lbm.imb runs in float64 only)"
-    return "supported"
-
-
 def drag_rows(scale: Scale, log: Callable[[str], None]) -> list[dict[str, Any]]:
     """Rows of the drag problem (Zick & Homsy) for ``scale``."""
     from coupling.checks.imb import drag_array_case
@@ -219,6 +209,7 @@ def drag_rows(scale: Scale, log: Callable[[str], None]) -> list[dict[str, Any]]:
     variants += [("operator", op, {"operator": op}) for op in ("sp", "hbb")]
     variants += [("solid_fraction", f"subcell{n}", {"subcells": n})
                  for n in scale.drag_subcells if n != base["subcells"]]
+    variants += [("precision", "float32", {"precision": "float32"})]
     rows: list[dict[str, Any]] = []
     for knob, value, change in variants:
         kw = {**base, **change}
@@ -229,19 +220,19 @@ def drag_rows(scale: Scale, log: Callable[[str], None]) -> list[dict[str, Any]]:
             (n, n, n), float(res["a_over_dx"]), float(res["tau"]),
             {"weighting": kw["weighting"], "operator": kw["operator"],
              "subcells": kw["subcells"]}, repeats=scale.repeats, block=scale.block,
-            moving=False)
+            moving=False, precision=res["precision"])
         status = "ok" if res["converged"] else "ok (not converged to tol)"
         rows.append(_row("drag", knob, value, status=status, error=abs(res["rel_error"]),
                          signed_error=res["rel_error"], cost_s=res["steps"] * step_s,
                          steps=res["steps"], nodes=n**3, step_s=step_s,
                          mlups=n**3 / step_s / 1e6, wall_s=res["seconds"],
                          settings=json.dumps({"phi": phi, **kw, "tau": res["tau"],
+                                              "precision": res["precision"],
                                               "a_over_dx_actual": res["a_over_dx"]}),
                          note=f"K={res['K']:.4f} K_ref={res['K_ref']}"))
     rows.append(_row("drag", "solid_fraction", "distance",
                      status="not supported: coupling.checks.imb.drag_array_case has no "
                             "solid_fraction option (it always uses sub-cell sampling)"))
-    rows.append(_row("drag", "precision", "float32", status=_float32_status()))
     rows.append(_row("drag", "dem_substeps", "-", status=_NO_DEM))
     rows.append(_row("drag", "youngs_modulus", "-", status=_NO_DEM))
     rows.append(_row("drag", "em_interval", "-", status=_NO_EM))
@@ -265,6 +256,7 @@ def oscillating_rows(scale: Scale, log: Callable[[str], None]) -> list[dict[str,
     variants += [("solid_fraction", f"subcell{n}", replace(base, subcells=n))
                  for n in scale.osc_subcells if n != base.subcells]
     variants += [("solid_fraction", "distance", replace(base, solid_fraction="distance"))]
+    variants += [("precision", "float32", replace(base, precision="float32"))]
     variants += [("em_interval", k, replace(base, force_interval=k))
                  for k in scale.osc_force_intervals if k != base.force_interval]
     rows: list[dict[str, Any]] = []
@@ -276,7 +268,7 @@ def oscillating_rows(scale: Scale, log: Callable[[str], None]) -> list[dict[str,
             (n, n, n), case.radius, case.tau,
             {"weighting": case.weighting, "operator": case.operator,
              "solid_fraction": case.solid_fraction, "subcells": case.subcells},
-            repeats=scale.repeats, block=scale.block, moving=True)
+            repeats=scale.repeats, block=scale.block, moving=True, precision=case.precision)
         settings = {k: v for k, v in res.case.items()}
         settings["acoustic_ratio"] = case.acoustic_ratio
         rows.append(_row("oscillating", knob, value, error=abs(res.rel_error),
@@ -287,7 +279,6 @@ def oscillating_rows(scale: Scale, log: Callable[[str], None]) -> list[dict[str,
                          note=(f"X={res.amplitude:.5g} X_ref={res.amplitude_ref:.5g} "
                                f"lag={res.phase_lag:.4f} ref={res.phase_ref:.4f} "
                                f"tau={case.tau:.4f}")))
-    rows.append(_row("oscillating", "precision", "float32", status=_float32_status()))
     rows.append(_row("oscillating", "dem_substeps", "-", status=_NO_DEM))
     rows.append(_row("oscillating", "youngs_modulus", "-", status=_NO_DEM))
     return rows
@@ -363,7 +354,7 @@ def plot_pareto(rows: list[dict[str, Any]], problem: str, path: Path) -> None:
 def _fmt_setting(row: dict[str, Any]) -> str:
     s = json.loads(row["settings"]) if row["settings"] else {}
     keys = ("a_over_dx", "radius", "tau", "weighting", "operator", "solid_fraction",
-            "subcells", "force_interval", "box_over_radius")
+            "subcells", "force_interval", "box_over_radius", "precision")
     parts = []
     for k in keys:
         if k in s:
