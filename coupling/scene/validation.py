@@ -11,6 +11,7 @@ numbers go to :attr:`Scene.derived`.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -34,6 +35,7 @@ from coupling.scene.sections import (
     ElectricField,
     Fluid,
     FractureDomain,
+    Gravity,
     Lattice,
     MagneticField,
     Output,
@@ -86,6 +88,8 @@ class Scene:
     """Particle-particle Biot-Savart forces ``[biot_savart]``."""
     body_force: BodyForce = field(default_factory=BodyForce)
     """Fluid body force ``[body_force]``."""
+    gravity: Gravity | None = None
+    """Gravity on the particles ``[gravity]``; None: none."""
     output: Output = field(default_factory=Output)
     """Output settings ``[output]``."""
     description: str = ""
@@ -117,7 +121,10 @@ class Scene:
         """The scene as nested dicts/lists of plain values (TOML/JSON-ready).
 
         ``scene_from_dict(scene.to_dict()) == scene``; defaults are written out and
-        absent optional values (None) left out.
+        absent optional values (None) left out, as are absent sections added later
+        (``[gravity]``) and keys added later while at their default
+        (:data:`~coupling.scene.sections.OMIT_DEFAULT`), so that existing scenes keep
+        their dict (and their sweep point hashes).
         """
         out: dict[str, Any] = {}
         if self.description:
@@ -145,6 +152,8 @@ class Scene:
         out["coulomb"] = _plain(self.coulomb)
         out["biot_savart"] = _plain(self.biot_savart)
         out["body_force"] = _plain(self.body_force)
+        if self.gravity is not None:
+            out["gravity"] = _plain(self.gravity)
         out["run"] = _plain(self.run)
         out["output"] = _plain(self.output)
         return out
@@ -154,7 +163,10 @@ def _plain(obj: Any) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for f in section_fields(obj):
         value = getattr(obj, f.name)
-        if value is None:
+        if value is None or (f.metadata.get("omit_default") and value == f.default):
+            continue
+        if dataclasses.is_dataclass(value):
+            out[f.name] = _plain(value)
             continue
         out[f.name] = list(value) if isinstance(value, tuple) else value
     return out
@@ -167,7 +179,7 @@ _SECTION_TYPES: dict[str, tuple[type, ...]] = {
 }
 _OPTIONAL_TYPES: dict[str, type] = {
     "lattice": Lattice, "packing": Packing, "dem": Dem, "electric": ElectricField,
-    "magnetic": MagneticField,
+    "magnetic": MagneticField, "gravity": Gravity,
 }
 _SECTION_PATHS = {"electric": "fields.electric", "magnetic": "fields.magnetic"}
 
@@ -267,6 +279,10 @@ def _check_scene(s: Scene, p: _Problems) -> Derived | None:
             _check_inside(p, f"particles[{i}].position_m", pt.position_m, 0.5 * pt.diameter_m,
                           extent, dom.periodic)
     _check_overlaps(p, s.particles)
+    if s.gravity is not None and not s.has_particles:
+        p.add("gravity", "acts on particles only and the scene has none (the fluid's "
+              "weight is balanced by the hydrostatic pressure, which is not simulated); "
+              "to drive the fluid use [body_force]")
     if s.packing is not None:
         check_material("packing.material", s.packing.material)
         if not isinstance(dom, FractureDomain):
@@ -334,6 +350,18 @@ def _check_scene(s: Scene, p: _Problems) -> Derived | None:
                   f"{s.run.max_steps}; use a larger time step (tau further from 1/2, a "
                   "coarser dx_m) or a shorter run, or raise run.max_steps")
 
+    _check_periodic(p, s, nodes)
+    stop = s.run.stop_when
+    if stop is not None:
+        if stop.wall is not None and stop.wall not in dom.wall_names:
+            p.add("run.stop_when.wall", f"unknown wall {stop.wall!r} (the domain's walls: "
+                  f"{', '.join(dom.wall_names) or 'none'})")
+        if not s.has_particles:
+            p.add("run.stop_when", "its conditions are on particles and the scene has none")
+        if duration is not None and stop.after_s >= duration:
+            p.add("run.stop_when.after_s", f"must be < the run's duration {duration:g} s, "
+                  f"got {stop.after_s:g}")
+
     # particle speed and lattice Mach estimate
     speed = _speed_estimate(s)
     mach = None
@@ -350,6 +378,41 @@ def _check_scene(s: Scene, p: _Problems) -> Derived | None:
         dem_substeps=dem_substeps, dem_dt_s=dem_dt, step_dt_s=step_dt,
         em_interval=em_interval, duration_s=duration, n_steps=n_steps,
         particle_speed_estimate_m_s=speed, mach_estimate=mach)
+
+
+def _check_periodic(p: _Problems, s: Scene, nodes: tuple[int, int, int] | None) -> None:
+    """Periodic axes: the pair EM forces take the minimum image, which needs a cutoff of
+    at most half the shortest periodic length (:class:`coupling.em.ElectromagneticForces`),
+    and an IMB footprint, ``ceil(d / dx) + 1`` nodes wide, must not meet its own image
+    (:class:`lbm.imb.IMBCoupling`)."""
+    periodic = s.domain.periodic
+    if not any(periodic):
+        return
+    lengths = [length for length, per in zip(s.domain.extent_m, periodic, strict=True)
+               if per]
+    charges = [pt.charge_c for pt in s.particles]
+    if s.packing is not None:
+        charges.append(s.packing.charge_c)
+    pairs = (s.coulomb.enabled or s.biot_savart.enabled) and (
+        sum(q != 0.0 for q in charges) >= 2
+        or (s.packing is not None and s.packing.charge_c != 0.0))
+    half = 0.5 * min(lengths)
+    cutoff = s.coulomb.cutoff_m
+    if pairs and (cutoff is None or cutoff > half):
+        p.add("coulomb.cutoff_m", f"must be given and <= {half:g} m (half the shortest "
+              "periodic length, for the minimum image of the pair forces), got "
+              f"{'none' if cutoff is None else format(cutoff, 'g')}")
+    if nodes is None or s.lattice is None:
+        return
+    dx = s.lattice.dx_m
+    for i, pt in enumerate(s.particles):
+        width = math.ceil(pt.diameter_m / dx - 1e-9) + 1
+        for axis, n, per in zip("xyz", nodes, periodic, strict=True):
+            if per and width > n:
+                p.add(f"particles[{i}].diameter_m", f"its lattice footprint ({width} nodes) "
+                      f"is wider than the periodic {axis} axis ({n} nodes) and would meet "
+                      "its own image; use a larger domain or a smaller particle")
+                break
 
 
 def _check_inside(p: _Problems, path: str, pos: Vector, radius: float, extent: Vector,
@@ -457,7 +520,7 @@ def _speed_estimate(s: Scene) -> float:
     """:func:`particle_speed_estimate` of the particles the scene file itself describes
     (``[[particles]]`` and a ``[packing]`` with ``diameter_m``; a packing read from
     ``state_path`` is not known before the driver loads it)."""
-    bodies = [(pt.diameter_m, pt.density_kg_m3, pt.charge_c, math.hypot(*pt.velocity_m_s))
+    bodies = [(pt.diameter_m, pt.density_kg_m3, pt.charge_c, pt.surface_speed_m_s)
               for pt in s.particles]
     if s.packing is not None and s.packing.diameter_m is not None:
         bodies.append((s.packing.diameter_m, s.packing.density_kg_m3, s.packing.charge_c, 0.0))
