@@ -28,6 +28,9 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
     ("validate", "imb"): ("coupling.checks.imb",
                           "Zick & Homsy drag table for the IMB coupling (JSON)"),
     ("validate", "em"): ("coupling.checks.em", "electromagnetic point-charge checks (JSON)"),
+    ("validate", "oscillating"): ("coupling.checks.oscillating",
+                                  ("Landau & Lifshitz oscillating sphere through the "
+                                   "coupled driver and LIGGGHTS (JSON)")),
     ("validate", "settling"): ("coupling.checks.settling",
                                "ten Cate et al. (2002) settling sphere through the driver (JSON)"),
     ("bench", "lbm"): ("coupling.checks.bench_lbm",

@@ -6,15 +6,19 @@ larger than ``a`` and the penetration depth ``delta``), which is also the physic
 paper's single-particle test (Leonardi et al. 2016, Sec. 3.1: a charge ``q`` driven by
 ``q E0 sin(omega t)``, Eq. 22).
 
-Why a lattice-unit set-up and not :class:`coupling.driver.CoupledSimulation`
--------------------------------------------------------------------------------
-The coupled driver runs closed boxes only (``BoxDomain`` has six no-slip walls; the
-fracture domain is not wired in), and walls are exactly what the reference excludes.  So
-this module uses the same kernels as the driver -- :class:`lbm.imb.IMBCoupling` (Eqs. 14-21)
-for the fluid and the hydrodynamic force, on populations of the fluid at rest
-(:func:`lbm.equilibrium.equilibrium`) -- in a box periodic on all axes, and replaces LIGGGHTS with
-the rigid-body update a single free sphere needs (no contacts: DEM substeps and the contact
-stiffness play no part).  Everything here is in lattice units (dx = dt = 1, rho_f = 1).
+Two paths
+---------
+``emlbdem validate oscillating`` (:func:`run_driver_case`, :func:`main`) runs the problem
+through what users run: :class:`coupling.driver.CoupledSimulation` and LIGGGHTS, in a box
+periodic on all axes (``[domain] periodic``) with the inner-fluid correction
+(``lattice.inner_fluid = "measured"``), the scene built in SI units from the lattice case
+(:func:`driver_scene`).  The side path (:func:`run_oscillating_sphere`) keeps the same
+kernels -- :class:`lbm.imb.IMBCoupling` (Eqs. 14-21) on populations of the fluid at rest
+(:func:`lbm.equilibrium.equilibrium`) -- and replaces LIGGGHTS with the rigid-body update a
+single free sphere needs (no contacts: DEM substeps and the contact stiffness play no
+part); it is kept as a cross-check of the driver and for the trade-off study's knobs
+(tests/validation/test_oscillating_sphere.py checks that both agree).  The side path is
+in lattice units (dx = dt = 1, rho_f = 1).
 
 Set-up
 ------
@@ -76,9 +80,14 @@ default) whatever the resolution.
 
 from __future__ import annotations
 
+import argparse
+import json
 import math
+import tempfile
 import time
 from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -404,3 +413,207 @@ def run_oscillating_sphere(case: OscillatingSphereCase) -> OscillatingSphereResu
         phase_lag=lag, phase_ref=ref.phase_lag_rad, drift=drift, fit_residual=resid,
         max_mach=vmax * math.sqrt(3.0), steps=steps, nodes=n**3, wall_s=wall,
         mlups=n**3 * steps / wall / 1e6 if wall > 0 else math.inf, case=asdict(case))
+
+
+# ----------------------------------------------------------------------------------
+# The product path: ``emlbdem validate oscillating`` through CoupledSimulation + LIGGGHTS
+# ----------------------------------------------------------------------------------
+
+#: a/dx of ``validate oscillating`` (its JSON table).
+DRIVER_RADII: tuple[float, ...] = (2.0, 3.0, 4.0, 6.0)
+#: Acceptance: amplitude and velocity lag within 5 % of Landau & Lifshitz at a/dx = 4.
+DRIVER_TARGET = 0.05
+DRIVER_TARGET_RADIUS = 4.0
+#: The physics of the driver runs (that of the side path's tests): a periodic cube of
+#: side 6 a, a/delta = 2, rho_p/rho_f = 2.65, |X| = 0.05 a, omega L / (2 pi c_s) = 0.1,
+#: six cycles with the last three fitted.
+DRIVER_CASE = {"box_over_radius": 6.0, "cycles": 6.0, "fit_cycles": 3.0}
+#: SI frame of the driver runs: a quartz-sand particle in water (d = 0.5 mm, the default
+#: scene's) with q = 1e-15 C; the lattice spacing, step, frequency and field follow from
+#: the lattice case (:func:`driver_scene`).
+DRIVER_SI = {"radius_m": 2.5e-4, "fluid_density_kg_m3": 1000.0, "viscosity_pa_s": 1.0e-3,
+             "charge_c": 1.0e-15, "youngs_modulus_pa": 1.0e7, "poisson_ratio": 0.17}
+
+
+def driver_case(radius: float) -> OscillatingSphereCase:
+    """The lattice case of the driver run at ``radius`` = a/dx (:data:`DRIVER_CASE`, tau
+    from the acoustic ratio 0.1)."""
+    return OscillatingSphereCase.at_acoustic_ratio(radius, 0.1, **DRIVER_CASE)
+
+
+def driver_scene(case: OscillatingSphereCase) -> dict:
+    """The scene dict (:func:`coupling.scene.scene_from_dict`) of ``case`` in SI units.
+
+    ``dx = a / radius``, ``dt = (tau - 1/2) dx^2 / (3 nu)`` (Eq. 8), the field frequency
+    ``omega / dt``, the field ``E0 = F0 / q`` with ``F0`` the case's force amplitude in
+    ``rho dx^4 / dt^2``.  The driver holds ``q E(t_n)`` over the LBM step that starts at
+    ``t_n``; the phase ``omega dt / 2`` makes that the midpoint value, as in the side
+    path.  A box periodic on all axes (no walls), the inner-fluid correction
+    (``lattice.inner_fluid = "measured"``), no Coulomb force (one particle), a soft DEM
+    material (no contacts) with substeps that keep dt_DEM below 0.15 of its Rayleigh
+    time, every step recorded.
+    """
+    from lbm.analytic import rayleigh_time_step
+
+    si = DRIVER_SI
+    a_m = si["radius_m"]
+    rho = si["fluid_density_kg_m3"]
+    nu = si["viscosity_pa_s"] / rho
+    dx = a_m / case.radius
+    dt = (case.tau - 0.5) * dx * dx / (3.0 * nu)
+    omega = case.omega / dt
+    f0_n = case.force_amplitude * rho * dx ** 4 / dt ** 2
+    side = case.box_nodes * dx
+    rho_p = case.density_ratio * rho
+    material = {"youngs_modulus_pa": si["youngs_modulus_pa"],
+                "poisson_ratio": si["poisson_ratio"], "restitution": 0.9, "friction": 0.5}
+    t_r = rayleigh_time_step(a_m, rho_p, material["youngs_modulus_pa"],
+                             material["poisson_ratio"])
+    substeps = max(1, math.ceil(dt / (0.15 * t_r)))
+    return {
+        "description": (f"Landau & Lifshitz oscillating sphere, a/dx = {case.radius:g}, "
+                        f"periodic cube of {case.box_nodes} nodes"),
+        "domain": {"kind": "box", "size_m": [side] * 3, "periodic": [True, True, True],
+                   "wall_material": "sand"},
+        "fluid": {"density_kg_m3": rho, "viscosity_pa_s": si["viscosity_pa_s"]},
+        "lattice": {"dx_m": dx, "dt_s": dt, "imb_weighting": case.weighting,
+                    "solid_operator": case.operator, "subcell_resolution": case.subcells,
+                    "inner_fluid": "measured"},
+        "particles": [{"position_m": [0.5 * side] * 3, "diameter_m": 2.0 * a_m,
+                       "density_kg_m3": rho_p, "charge_c": si["charge_c"],
+                       "material": "sand"}],
+        "materials": {"sand": material},
+        "dem": {"substeps": substeps, "em_interval": substeps},
+        "fields": {"electric": {"amplitude_n_c": [f0_n / si["charge_c"], 0.0, 0.0],
+                                "frequency_hz": omega / (2.0 * math.pi),
+                                "phase_rad": 0.5 * omega * dt}},
+        # one particle: no Coulomb force; the periodic box still asks for a minimum-image
+        # cutoff (at most half the side)
+        "coulomb": {"enabled": False, "cutoff_m": 0.25 * side},
+        "run": {"seconds": case.n_steps * dt},
+        "output": {"particles_interval": 1, "fields_interval": 0, "checkpoint_interval": 0},
+    }
+
+
+def run_driver_case(case: OscillatingSphereCase, out_dir: str | Path) -> dict:
+    """Run ``case`` through :class:`coupling.driver.CoupledSimulation` and LIGGGHTS and fit
+    its steady response (as :func:`run_oscillating_sphere` does on the side path).
+
+    The periodic box does not hold the fluid: after every step the exterior fluid's mean
+    velocity ``U_f = (P_fluid - P_int) / (M_fluid - sum B)`` (lattice momentum of all
+    fluid minus that inside the particle, over the exterior mass) is recorded through
+    the driver's ``stop_when`` hook, and the particle's displacement is fitted relative
+    to ``X_f = sum U_f dt``.
+
+    Returns
+    -------
+    dict with ``a_over_dx``, ``tau``, ``box_nodes``, ``steps``, ``status``,
+    ``amplitude_m`` / ``amplitude_ref_m`` / ``amplitude_error``, ``phase_lag_rad`` /
+    ``phase_ref_rad`` / ``phase_error`` (relative), ``fit_residual``, ``dem_substeps``
+    and ``wall_s``.
+    """
+    from coupling.driver import CoupledSimulation
+    from coupling.output import open_results
+    from coupling.scene import scene_from_dict
+
+    scene = scene_from_dict(driver_scene(case), source=f"oscillating a/dx={case.radius:g}")
+    u_f: list[float] = []
+    state: dict[str, float] = {}
+
+    def observe(sim: Any) -> None:
+        if not state:
+            state["exterior_mass"] = (sim.fluid.total_mass()
+                                      - float(sim.imb.weight_field().sum()))
+        p_fluid = float(sim.fluid.total_momentum()[0])
+        p_int = float(sim.imb.interior_momentum(sim.fluid.f)[0][0, 0])
+        u_f.append((p_fluid - p_int) / state["exterior_mass"])
+
+    out = Path(out_dir)
+    t0 = time.perf_counter()
+    with CoupledSimulation(scene, out, progress=False, health_interval=100,
+                           stop_when=observe) as sim:
+        summary = sim.run()
+        dx, dt = sim.units.dx_m, sim.units.dt_s
+    wall = time.perf_counter() - t0
+    with open_results(out / "results.h5") as h5:
+        steps = h5["particles/step"][:]
+        x = h5["particles/position_m"][:, 0, 0]
+    x_rel_dx = np.zeros(case.n_steps + 1)
+    x_rel_dx[steps] = (x - scene.particles[0].position_m[0]) / dx
+    x_f = np.concatenate([[0.0], np.cumsum(u_f)])[: case.n_steps + 1]
+    first = math.floor((case.cycles - case.fit_cycles) * case.period_steps)
+    t = np.arange(first, case.n_steps + 1, dtype=np.float64)
+    amp, psi, _drift, resid = fit_sinusoid_drift(t, x_rel_dx[first:] - x_f[first:],
+                                                 case.omega)
+    ref = case.reference(case.force_amplitude)
+    lag = (psi - 0.5 * math.pi + math.pi) % (2.0 * math.pi) - math.pi
+    return {"a_over_dx": case.radius, "tau": case.tau, "box_nodes": case.box_nodes,
+            "acoustic_ratio": case.acoustic_ratio, "steps": summary.steps,
+            "status": summary.status, "dem_substeps": scene.derived.dem_substeps,
+            "amplitude_m": amp * dx, "amplitude_ref_m": ref.displacement_amplitude_m * dx,
+            "amplitude_error": amp / ref.displacement_amplitude_m - 1.0,
+            "phase_lag_rad": lag, "phase_ref_rad": ref.phase_lag_rad,
+            "phase_error": lag / ref.phase_lag_rad - 1.0, "fit_residual": resid,
+            "dt_s": dt, "dx_m": dx, "wall_s": wall}
+
+
+def driver_acceptance(rows: list[dict]) -> dict:
+    """The acceptance of ``validate oscillating``: |amplitude error| and |phase error|
+    <= :data:`DRIVER_TARGET` at a/dx = :data:`DRIVER_TARGET_RADIUS` (None without that
+    row)."""
+    at = [r for r in rows if r["a_over_dx"] == DRIVER_TARGET_RADIUS]
+    if not at:
+        return {"a_over_dx": DRIVER_TARGET_RADIUS, "target": DRIVER_TARGET, "passed": None}
+    r = at[0]
+    return {"a_over_dx": DRIVER_TARGET_RADIUS, "target": DRIVER_TARGET,
+            "amplitude_error": r["amplitude_error"], "phase_error": r["phase_error"],
+            "passed": bool(r["status"] == "completed"
+                           and abs(r["amplitude_error"]) <= DRIVER_TARGET
+                           and abs(r["phase_error"]) <= DRIVER_TARGET)}
+
+
+def _radii(text: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--radii: expected comma-separated numbers, got "
+                                         f"{text!r}") from None
+    if not values or any(not v > 0.5 for v in values):
+        raise argparse.ArgumentTypeError(f"--radii: each a/dx must be > 0.5, got {text!r}")
+    return values
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``emlbdem validate oscillating``."""
+    parser.add_argument("--json", action="store_true", help="print the table as JSON")
+    parser.add_argument("--radii", type=_radii, default=list(DRIVER_RADII),
+                        help=f"comma-separated a/dx (default {DRIVER_RADII})")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="folder for the runs' outputs (default: a temporary one)")
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run the radii through the driver; JSON (``--json``) or a text table; 1 if the
+    acceptance at a/dx = 4 is missed."""
+    cases = [driver_case(a) for a in args.radii]  # validated before any run
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="emlbdem-oscillating-") as tmp:
+        base = Path(args.out) if args.out is not None else Path(tmp)
+        for case in cases:
+            row = run_driver_case(case, base / f"a{case.radius:g}")
+            rows.append(row)
+            if not args.json:
+                print(f"a/dx={row['a_over_dx']:g} tau={row['tau']:.4f} L={row['box_nodes']} "
+                      f"|X| {100 * row['amplitude_error']:+.2f} %, lag "
+                      f"{row['phase_lag_rad']:.4f} / {row['phase_ref_rad']:.4f} rad "
+                      f"({100 * row['phase_error']:+.2f} %) [{row['steps']} steps, "
+                      f"{row['wall_s']:.0f} s]", flush=True)
+    accept = driver_acceptance(rows)
+    if args.json:
+        print(json.dumps({"reference": "Landau & Lifshitz, Fluid Mechanics, Sec. 24, "
+                                       "problem 5 (free sphere under F0 sin(omega t))",
+                          "path": "coupling.driver.CoupledSimulation + LIGGGHTS, periodic "
+                                  "box, lattice.inner_fluid = measured",
+                          "case": DRIVER_CASE, "si": DRIVER_SI, "rows": rows,
+                          "acceptance": accept}, indent=1))
+    return 0 if accept["passed"] is not False else 1

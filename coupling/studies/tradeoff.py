@@ -70,9 +70,9 @@ COLUMNS: tuple[str, ...] = ("problem", "knob", "value", "status", "error", "sign
                             "settings", "note")
 
 _NO_DEM = ("not applicable: the reference problems have no contacts and the study runs "
-           "them with the lattice kernels and an explicit rigid-body update (the coupled "
-           "driver has no periodic domain, and its walls would change the answer); the "
-           "DEM substeps only subdivide a force held constant over the LBM step (exact "
+           "them with the lattice kernels and an explicit rigid-body update (the side path "
+           "of coupling.checks.oscillating; emlbdem validate oscillating runs the driver); "
+           "the DEM substeps only subdivide a force held constant over the LBM step (exact "
            "impulse injection), and the contact modulus enters only through contacts")
 _NO_EM = ("not applicable: the drag problem has no electromagnetic force")
 

@@ -22,6 +22,7 @@ which is why the resolution study fixes the acoustic ratio.
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -32,6 +33,25 @@ from coupling.signals import fit_sinusoid_drift
 from lbm.analytic import oscillating_sphere_response
 
 _BASE = {"box_over_radius": 6.0, "cycles": 6.0, "fit_cycles": 3.0}
+
+#: The product path (emlbdem validate oscillating: CoupledSimulation + LIGGGHTS, periodic
+#: cube of side 6a, lattice.inner_fluid = measured; the physics of _BASE), measured:
+#:
+#: =====  ======  =====  ==========  =======================
+#: a/dx   tau     L      error |X|   velocity lag / ref
+#: =====  ======  =====  ==========  =======================
+#: 2      0.545   12     +0.90 %     1.133 / 1.195 (-5.2 %)
+#: 3      0.568   18     -3.53 %     1.151 / 1.195 (-3.7 %)
+#: 4      0.591   24     -4.33 %     1.157 / 1.195 (-3.2 %)
+#: 6      0.636   36     -3.81 %     1.163 / 1.195 (-2.7 %)
+#: =====  ======  =====  ==========  =======================
+#:
+#: The amplitude error changes sign between a/dx 2 and 3 and levels off near -4 % (the
+#: periodic images and the weak compressibility of the lattice fluid, see the side path's
+#: notes), so each bound holds at its own resolution.  At a/dx = 2: |X| within 2 %
+#: (measured +0.90 %), the lag within 7 % (-5.2 %), and the driver's |X| error within
+#: 0.5 points of the side path's (+0.90 % against +1.0 %).
+DRIVER_AT_2 = {"amplitude": 0.02, "phase": 0.07, "agreement": 0.005}
 
 
 def test_fit_recovers_sinusoid_with_drift():
@@ -109,3 +129,72 @@ def test_amplitude_within_5_percent_and_trend():
     # trend: the lag error shrinks with resolution (0.055 -> 0.046 rad measured)
     lag_err = [abs(r.phase_lag - r.phase_ref) for r in results]
     assert lag_err[1] < lag_err[0]
+
+
+# ------------------------------------------------------------------ the product path
+
+
+def test_driver_scene_is_the_lattice_case():
+    """The SI scene of ``validate oscillating`` is the side path's lattice case: same tau,
+    periodic cube, force amplitude and frequency (unit conversions only: rel 1e-12)."""
+    from coupling.checks.oscillating import DRIVER_SI, driver_case, driver_scene
+    from coupling.scene import scene_from_dict
+
+    case = driver_case(3.0)
+    scene = scene_from_dict(driver_scene(case))
+    d = scene.derived
+    assert d.tau == pytest.approx(case.tau, rel=1e-12)
+    assert d.nodes == (case.box_nodes,) * 3 and scene.domain.periodic == (True,) * 3
+    assert scene.lattice.inner_fluid == "measured" and not scene.coulomb.enabled
+    dx, dt = scene.lattice.dx_m, d.lbm_dt_s
+    e = scene.electric
+    assert 2 * math.pi * e.frequency_hz * dt == pytest.approx(case.omega, rel=1e-12)
+    force = DRIVER_SI["charge_c"] * e.amplitude_n_c[0] * dt**2 / (1000.0 * dx**4)
+    assert force == pytest.approx(case.force_amplitude, rel=1e-12)
+    assert scene.particles[0].diameter_m / dx == pytest.approx(2 * case.radius, rel=1e-12)
+
+
+def test_driver_agrees_with_the_side_path(tmp_path):
+    """a/dx = 2 through CoupledSimulation + LIGGGHTS and through the side path: both within
+    their tolerances of Landau & Lifshitz, and of each other."""
+    from coupling.checks.oscillating import driver_case, run_driver_case
+
+    case = driver_case(2.0)
+    drv = run_driver_case(case, tmp_path)
+    side = run_oscillating_sphere(case)
+    assert drv["status"] == "completed"
+    # DRIVER_AT_2 (below): the driver's measured errors at a/dx = 2
+    assert abs(drv["amplitude_error"]) < DRIVER_AT_2["amplitude"]
+    assert abs(drv["phase_error"]) < DRIVER_AT_2["phase"]
+    # the side path's own bounds (test_amplitude_at_moderate_resolution)
+    assert abs(side.rel_error) < 0.02 and abs(side.phase_lag - side.phase_ref) < 0.1
+    # the two implement the same model (IMB, interior momentum given back, force held
+    # over the step at its midpoint value); what differs is the DEM integration of the
+    # particle (LIGGGHTS' substeps against one explicit update per LBM step)
+    assert abs(drv["amplitude_error"] - side.rel_error) < DRIVER_AT_2["agreement"]
+
+
+def test_product_path_within_5_percent_at_a_dx_4(tmp_path):
+    """The acceptance of ``validate oscillating``: amplitude and velocity lag within 5 %
+    of Landau & Lifshitz at a/dx = 4 through the driver (measured -4.33 % and -3.2 %,
+    the table above DRIVER_AT_2)."""
+    from coupling.checks.oscillating import driver_acceptance, driver_case, run_driver_case
+
+    row = run_driver_case(driver_case(4.0), tmp_path)
+    accept = driver_acceptance([row])
+    assert accept["passed"] is True, row
+
+
+def test_validate_oscillating_cli_json(tmp_path, capsys):
+    from coupling.cli import main
+
+    assert main(["validate", "oscillating", "--json", "--radii", "2",
+                 "--out", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    (row,) = out["rows"]
+    assert row["a_over_dx"] == 2.0 and row["status"] == "completed"
+    assert abs(row["amplitude_error"]) < DRIVER_AT_2["amplitude"]
+    # no a/dx = 4 row: the acceptance cannot be judged, which is not a failure
+    assert out["acceptance"]["passed"] is None
+    with pytest.raises(SystemExit):
+        main(["validate", "oscillating", "--radii", "0.2"])
