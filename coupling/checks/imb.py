@@ -6,8 +6,8 @@ nodes, Eq. 14) until steady.  The cube side is an integer number of nodes, so ``
 rounded from ``a_target (4 pi / (3 phi))^(1/3)`` and ``a`` recomputed from it to keep phi
 exact; the reported ``a_over_dx`` is that radius.
 
-Normalisation (the pitfall of /work/shared/reference/validation.md Sec. 1)
--------------------------------------------------------------------------
+Normalisation (the pitfall docs/validation.md Sec. 1 describes)
+---------------------------------------------------------------
 Zick & Homsy drive the flow by a mean pressure gradient ``beta = -dp/dx``; the
 pressure is ``p = -beta x + p'`` with ``p'`` periodic.  Their F is the whole force of the
 fluid on a sphere and the momentum balance of the fluid in one cell gives

@@ -13,11 +13,16 @@ import pytest
 from coupling.checks.imb import PHIS, RADII, drag_array_case, shipped_settings
 from lbm.imb import WEIGHTINGS
 
-#: |error of K| bounds at a/dx = 2, 3, 4 of the fast subset (phi = 0.216, default tau):
-#: the measured |error| (-53.2, -28.6, -15.5 % for B = eps at tau 1.15; -42.3, -20.8,
-#: -10.4 % for NT at tau 0.7) plus 2 points.  The runs are deterministic, so the margin
-#: only allows a kernel change that moves K by < 2 % of K_ref.
-FAST_BOUNDS = {"epsilon": (0.553, 0.307, 0.175), "noble_torczynski": (0.444, 0.228, 0.124)}
+#: Signed errors of K at a/dx = 2, 3, 4 of the fast subset (phi = 0.216, default tau),
+#: measured 2026-12-20 (B = eps at tau 1.15, NT at tau 0.7).  Each run must land within
+#: MARGIN of its value, on both sides: a bound on |error| alone let K x 1.1 pass, since
+#: these errors are large and from below (tests.mutations, drag*1.1).
+FAST_MEASURED = {"epsilon": (-0.5323, -0.2863, -0.1549),
+                 "noble_torczynski": (-0.4234, -0.2076, -0.1037)}
+#: The runs are deterministic (the same K to round-off on every run), so the 2 points only
+#: allow a kernel change that moves K by < 2 % of K_ref; K x 1.1 or x 0.9 moves the
+#: error by 4.7-8.5 points at these errors (10 % of 1 + error).
+MARGIN = 0.02
 
 #: Zick & Homsy at the tau and a/dx the bundled scenes run (NT, NBB, 4 sub-cells per
 #: edge; emlbdem validate imb, "shipped" rows), measured signed errors at a/dx = 2, 3, 4,
@@ -29,14 +34,14 @@ FAST_BOUNDS = {"epsilon": (0.553, 0.307, 0.175), "noble_torczynski": (0.444, 0.2
 #:   fracture scenes' drag is 2-3x further off.
 #: * tau 0.62 (default, five_particles; a/dx = 5): phi 0.216: -30.2, -14.8, -7.1, -2.9,
 #:   -1.2 %; phi 0.125: -30.5, -6.1, -3.3, -1.7, +0.03 % -- the sign changes between 5
-#:   and 6, so each resolution gets its own |error| bound, not a monotone fall.
+#:   and 6, so each resolution gets its own band, not a monotone fall.
 #:
-#: Bounds: the measured |error| plus 2 points (deterministic runs, as FAST_BOUNDS).
-SHIPPED_BOUNDS: dict[tuple[float, float], tuple[float, ...]] = {
-    (0.98, 0.216): (0.606, 0.383, 0.253, 0.193, 0.139),
-    (0.98, 0.125): (0.535, 0.268, 0.185, 0.137, 0.100),
-    (0.62, 0.216): (0.322, 0.168, 0.091, 0.049, 0.032),
-    (0.62, 0.125): (0.325, 0.082, 0.053, 0.037, 0.021),
+#: The measured signed errors, each to land within MARGIN of its value (as FAST_MEASURED):
+SHIPPED_MEASURED: dict[tuple[float, float], tuple[float, ...]] = {
+    (0.98, 0.216): (-0.5853, -0.3630, -0.2327, -0.1723, -0.1189),
+    (0.98, 0.125): (-0.5149, -0.2471, -0.1641, -0.1163, -0.0800),
+    (0.62, 0.216): (-0.3017, -0.1475, -0.0708, -0.0288, -0.0119),
+    (0.62, 0.125): (-0.3048, -0.0614, -0.0328, -0.0168, +0.0003),
 }
 SHIPPED_RADII = (2.0, 3.0, 4.0, 5.0, 6.0)
 
@@ -58,8 +63,9 @@ def test_drag_converges_with_resolution_dense_array(weighting):
     # (eps, tau 1.15), -42 -> -10.4 % (NT, tau 0.7), observed orders 1.8 and 2.0.  The
     # accuracy claim (3 % at a/dx = 8) is the full table's.
     assert errors[2] <= 0.5 * errors[0]
-    # ... and each error within its measured bound (FAST_BOUNDS)
-    assert all(e <= b for e, b in zip(errors, FAST_BOUNDS[weighting], strict=True)), errors
+    # ... and each error within MARGIN of its measured value (FAST_MEASURED)
+    signed = [r["rel_error"] for r in rows]
+    assert np.allclose(signed, FAST_MEASURED[weighting], rtol=0.0, atol=MARGIN), signed
 
 
 def test_shipped_settings_are_the_bundled_scenes():
@@ -71,14 +77,16 @@ def test_shipped_settings_are_the_bundled_scenes():
         ("noble_torczynski", "nbb", 4)}
 
 
-@pytest.mark.parametrize("tau, phi", sorted(SHIPPED_BOUNDS))
+@pytest.mark.parametrize("tau, phi", sorted(SHIPPED_MEASURED))
 def test_drag_at_the_shipped_tau(tau, phi):
-    """|error of K| at the scenes' tau within its bound at each a/dx (SHIPPED_BOUNDS)."""
+    """The error of K at the scenes' tau within MARGIN of its measured value at each a/dx
+    (SHIPPED_MEASURED): the sign changes between a/dx 5 and 6 at tau 0.62, phi 0.125, so
+    each resolution is checked on its own, not a monotone fall."""
     rows = [drag_array_case(phi, a, "noble_torczynski", tau=tau, subcells=4)
             for a in SHIPPED_RADII]
     assert all(r["converged"] for r in rows)
-    errors = [abs(r["rel_error"]) for r in rows]
-    assert all(e <= b for e, b in zip(errors, SHIPPED_BOUNDS[(tau, phi)], strict=True)), errors
+    signed = [r["rel_error"] for r in rows]
+    assert np.allclose(signed, SHIPPED_MEASURED[(tau, phi)], rtol=0.0, atol=MARGIN), signed
 
 
 @pytest.mark.parametrize("weighting", WEIGHTINGS)
@@ -135,7 +143,7 @@ def test_validate_imb_json_output(capsys):
     # the a/dx = 2 -> 3 errors of this series (-42 %, -21 % at tau 0.7) fall
     assert item["falls_with_resolution"] is True
     # the shipped tau values, at the requested radii and the scenes' own a/dx, with the
-    # error at the default tau beside them (SHIPPED_BOUNDS has the measured numbers)
+    # error at the default tau beside them (SHIPPED_MEASURED has the measured numbers)
     shipped = {st["tau"]: st for st in out["shipped"]}
     assert set(shipped) == {0.62, 0.98}
     for tau, a_ship in ((0.62, 5.0), (0.98, 4.0)):
@@ -144,7 +152,8 @@ def test_validate_imb_json_output(capsys):
         assert sorted({r["a_target"] for r in st["rows"]}) == sorted({2.0, 3.0, a_ship})
         assert all(r["tau"] == tau and r["subcells"] == 4 for r in st["rows"])
         err = st["error_at_shipped"]["0.216"]
-        assert abs(err) <= SHIPPED_BOUNDS[(tau, 0.216)][SHIPPED_RADII.index(a_ship)]
+        measured = SHIPPED_MEASURED[(tau, 0.216)][SHIPPED_RADII.index(a_ship)]
+        assert abs(err - measured) <= MARGIN
         (base,) = st["default_tau_rows"]
         assert base["tau"] == 0.7 and base["a_target"] == a_ship
         assert st["default_tau_error_at_shipped"]["0.216"] == base["rel_error"]
