@@ -49,9 +49,16 @@ _BASE = {"box_over_radius": 6.0, "cycles": 6.0, "fit_cycles": 3.0}
 #: The amplitude error changes sign between a/dx 2 and 3 and levels off near -4 % (the
 #: periodic images and the weak compressibility of the lattice fluid, see the side path's
 #: notes), so each bound holds at its own resolution.  At a/dx = 2: |X| within 2 %
-#: (measured +0.90 %), the lag within 7 % (-5.2 %), and the driver's |X| error within
-#: 0.5 points of the side path's (+0.90 % against +1.0 %).
-DRIVER_AT_2 = {"amplitude": 0.02, "phase": 0.07, "agreement": 0.005}
+#: (measured +0.90 %), the lag's relative error within 2 points of its measured -5.16 %
+#: on both sides (a bound of 7 % on its size let a lag 10 % too long pass: +4.3 %), and
+#: the driver's |X| error within 0.5 points of the side path's (+0.90 % against +0.97 %).
+#: The runs are deterministic (same numbers on every run).
+DRIVER_AT_2 = {"amplitude": 0.02, "phase_measured": -0.0516, "phase_margin": 0.02,
+               "agreement": 0.005}
+#: The side path's velocity lag minus the reference at a/dx = 2, measured -0.0771 rad
+#: (1.1177 against 1.1948 rad), and the band around it: 0.02 rad, a quarter of the
+#: distance to the reference; a lag 10 % too long moves it by +0.11 rad.
+SIDE_LAG_AT_2 = (-0.0771, 0.02)
 
 
 def test_fit_recovers_sinusoid_with_drift():
@@ -109,8 +116,8 @@ def test_amplitude_at_moderate_resolution():
     # changes sign between 2 and 3, so 2 % at a/dx = 2 is a small margin over the
     # measured value, not a claim of convergence (that is the slow test's job)
     assert abs(res.rel_error) < 0.02
-    # the velocity lag converges from below, 1.118 rad measured vs 1.195: 0.1 rad bound
-    assert abs(res.phase_lag - res.phase_ref) < 0.1
+    # the velocity lag is below the reference, 1.118 rad measured vs 1.195 (SIDE_LAG_AT_2)
+    assert res.phase_lag - res.phase_ref == pytest.approx(SIDE_LAG_AT_2[0], abs=SIDE_LAG_AT_2[1])
     # the fit must describe the data: residual 2 % of the amplitude measured (start-up
     # transient and footprint noise); 5 % would mean the response is not sinusoidal
     assert res.fit_residual < 0.05
@@ -165,9 +172,12 @@ def test_driver_agrees_with_the_side_path(tmp_path):
     assert drv["status"] == "completed"
     # DRIVER_AT_2 (below): the driver's measured errors at a/dx = 2
     assert abs(drv["amplitude_error"]) < DRIVER_AT_2["amplitude"]
-    assert abs(drv["phase_error"]) < DRIVER_AT_2["phase"]
+    assert drv["phase_error"] == pytest.approx(DRIVER_AT_2["phase_measured"],
+                                               abs=DRIVER_AT_2["phase_margin"])
     # the side path's own bounds (test_amplitude_at_moderate_resolution)
-    assert abs(side.rel_error) < 0.02 and abs(side.phase_lag - side.phase_ref) < 0.1
+    assert abs(side.rel_error) < 0.02
+    assert side.phase_lag - side.phase_ref == pytest.approx(SIDE_LAG_AT_2[0],
+                                                            abs=SIDE_LAG_AT_2[1])
     # the two implement the same model (IMB, interior momentum given back, force held
     # over the step at its midpoint value); what differs is the DEM integration of the
     # particle (LIGGGHTS' substeps against one explicit update per LBM step)
@@ -194,6 +204,8 @@ def test_validate_oscillating_cli_json(tmp_path, capsys):
     (row,) = out["rows"]
     assert row["a_over_dx"] == 2.0 and row["status"] == "completed"
     assert abs(row["amplitude_error"]) < DRIVER_AT_2["amplitude"]
+    assert row["phase_error"] == pytest.approx(DRIVER_AT_2["phase_measured"],
+                                               abs=DRIVER_AT_2["phase_margin"])
     # no a/dx = 4 row: the acceptance cannot be judged, which is not a failure
     assert out["acceptance"]["passed"] is None
     with pytest.raises(SystemExit):
