@@ -6,7 +6,9 @@ returns a wrong value (or runs the physics with a wrong parameter) for the whole
     NUMBA_NUM_THREADS=1 PYTHONPATH=$PWD python -m pytest -p tests.mutations \\
         --mutate drag*1.1 tests/validation/test_imb_drag.py
 
-Every test that checks the mutated quantity must then fail; ``docs/validation.md``
+Python subprocesses started by the run (``coupling.studies.sweep``'s points, the LAMMPS
+child) get the same mutation: the plugin puts a ``sitecustomize`` that applies it first on
+their ``PYTHONPATH``.  Every test that checks the mutated quantity must then fail; ``docs/validation.md``
 ("Mutations") records which mutation made which test fail.  ``--mutate list`` prints the
 mutations.  Without ``--mutate`` the plugin changes nothing.
 """
@@ -14,7 +16,10 @@ mutations.  Without ``--mutate`` the plugin changes nothing.
 from __future__ import annotations
 
 import math
+import os
+import tempfile
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -114,6 +119,20 @@ def _em_force(factor: float) -> list[Patch]:
     return [(ElectromagneticForces, "compute", mutated)]
 
 
+def _coulomb(factor: float) -> list[Patch]:
+    """Every ElectromagneticForces computes with ``factor`` times its Coulomb constant
+    (Eq. 23), set after its argument checks; the fields (Eqs. 22, 24) unchanged."""
+    from coupling.em import ElectromagneticForces
+
+    real = ElectromagneticForces.__init__
+
+    def mutated(self, **kwargs):
+        real(self, **kwargs)
+        self.coulomb_constant_n_m2_c2 *= factor
+
+    return [(ElectromagneticForces, "__init__", mutated)]
+
+
 def _em_measured(factor: float) -> list[Patch]:
     """Every EM case's measured value times ``factor``."""
     from coupling.checks import em
@@ -150,6 +169,7 @@ MUTATIONS: dict[str, tuple[str, Callable[[], list[Patch]]]] = {
     "mu=0.55": ("LIGGGHTS oblique impacts at friction 0.55 instead of 0.5",
                 lambda: _friction(0.55)),
     "em*1.1": ("EM force x 1.1", lambda: _em_force(1.1)),
+    "coulomb=0": ("Coulomb constant 0 (no particle-particle force)", lambda: _coulomb(0.0)),
     "em*1.01": ("every EM case's measured value x 1.01", lambda: _em_measured(1.01)),
     "viscosity*1.1": ("LBM viscosity x 1.1", lambda: _viscosity(1.1)),
 }
@@ -172,11 +192,28 @@ def pytest_configure(config: pytest.Config) -> None:
     if name not in MUTATIONS:
         raise pytest.UsageError(f"--mutate must be one of {', '.join(MUTATIONS)} or 'list'; "
                                 f"got {name!r}")
+    config._mutation_undo = apply(name)
+    # subprocesses: a sitecustomize that applies the same mutation when Python starts
+    site = tempfile.TemporaryDirectory(prefix="mutation-")
+    root = Path(__file__).resolve().parent.parent
+    (Path(site.name) / "sitecustomize.py").write_text(
+        "import sys\n"
+        f"sys.path.insert(0, {str(root)!r})\n"
+        "from tests.mutations import apply\n"
+        f"apply({name!r})\n")
+    config._mutation_site = site
+    config._mutation_env = os.environ.get("PYTHONPATH")
+    os.environ["PYTHONPATH"] = os.pathsep.join(
+        p for p in (site.name, config._mutation_env) if p)
+
+
+def apply(name: str) -> list[tuple[Any, str, Any]]:
+    """Make mutation ``name``; returns what undoes it (owner, attribute, right value)."""
     undo = []
     for owner, attr, value in MUTATIONS[name][1]():
         undo.append((owner, attr, getattr(owner, attr)))
         setattr(owner, attr, value)
-    config._mutation_undo = undo
+    return undo
 
 
 def pytest_report_header(config: pytest.Config) -> str | None:
@@ -187,3 +224,10 @@ def pytest_report_header(config: pytest.Config) -> str | None:
 def pytest_unconfigure(config: pytest.Config) -> None:
     for owner, attr, value in reversed(getattr(config, "_mutation_undo", [])):
         setattr(owner, attr, value)
+    site = getattr(config, "_mutation_site", None)
+    if site is not None:
+        if config._mutation_env is None:
+            os.environ.pop("PYTHONPATH", None)
+        else:
+            os.environ["PYTHONPATH"] = config._mutation_env
+        site.cleanup()
