@@ -105,6 +105,31 @@ def _friction(mu: float) -> list[Patch]:
     return [(oblique, "liggghts_oblique", mutated)]
 
 
+def _one_law() -> list[Patch]:
+    """The NumPy reference of the oblique impacts ignores the law it is given and always
+    integrates LIGGGHTS' (lever arm R - delta/2, Coulomb cap on the spring)."""
+    from coupling.checks import oblique
+
+    real = oblique.reference_impact
+
+    def mutated(kind, speed_m_s, tangential_speed_m_s, tangential_damping, law, *args,
+                **kwargs):
+        return real(kind, speed_m_s, tangential_speed_m_s, tangential_damping,
+                    oblique.LIGGGHTS_LAW, *args, **kwargs)
+
+    return [(oblique, "reference_impact", mutated)]
+
+
+def _no_contacts() -> list[Patch]:
+    """The 27-sphere box of the binary-identity check starts at rest without gravity, so
+    no sphere touches another or a wall."""
+    from coupling.checks import dem
+
+    still = {**dem.IDENTITY_VARIABLES, "vx_m_s": 0.0, "vy_m_s": 0.0, "vz_m_s": 0.0,
+             "gravity_m_s2": 0.0}
+    return [(dem, "IDENTITY_VARIABLES", still)]
+
+
 def _em_force(factor: float) -> list[Patch]:
     """The total EM force (Coulomb + Lorentz, Eqs. 22-24) times ``factor``."""
     from coupling.em import ElectromagneticForces
@@ -168,6 +193,8 @@ MUTATIONS: dict[str, tuple[str, Callable[[], list[Patch]]]] = {
     "dem*1.01": ("every DEM case's measured value x 1.01", lambda: _dem_measured(1.01)),
     "mu=0.55": ("LIGGGHTS oblique impacts at friction 0.55 instead of 0.5",
                 lambda: _friction(0.55)),
+    "one-law": ("the oblique NumPy reference always integrates LIGGGHTS' law", _one_law),
+    "no-contacts": ("the identity box starts at rest without gravity", _no_contacts),
     "em*1.1": ("EM force x 1.1", lambda: _em_force(1.1)),
     "coulomb=0": ("Coulomb constant 0 (no particle-particle force)", lambda: _coulomb(0.0)),
     "em*1.01": ("every EM case's measured value x 1.01", lambda: _em_measured(1.01)),
