@@ -21,7 +21,7 @@ FAST_MEASURED = {"epsilon": (-0.5323, -0.2863, -0.1549),
                  "noble_torczynski": (-0.4234, -0.2076, -0.1037)}
 #: The runs are deterministic (the same K to round-off on every run), so the 2 points only
 #: allow a kernel change that moves K by < 2 % of K_ref; K x 1.1 or x 0.9 moves the
-#: error by 4.7-8.5 points at these errors (10 % of 1 + error).
+#: error by 10 % of 1 + error: 4.1-10 points at the errors here and in SHIPPED_MEASURED.
 MARGIN = 0.02
 
 #: Zick & Homsy at the tau and a/dx the bundled scenes run (NT, NBB, 4 sub-cells per
