@@ -226,8 +226,11 @@ def pytest_configure(config: pytest.Config) -> None:
     (Path(site.name) / "sitecustomize.py").write_text(
         "import sys\n"
         f"sys.path.insert(0, {str(root)!r})\n"
-        "from tests.mutations import apply\n"
-        f"apply({name!r})\n")
+        "try:\n"
+        "    from tests.mutations import apply\n"
+        f"    apply({name!r})\n"
+        "except ImportError:  # a Python without the project (or pytest): nothing to mutate\n"
+        "    pass\n")
     config._mutation_site = site
     config._mutation_env = os.environ.get("PYTHONPATH")
     os.environ["PYTHONPATH"] = os.pathsep.join(
