@@ -22,6 +22,7 @@ which is why the resolution study fixes the acoustic ratio.
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -32,6 +33,32 @@ from coupling.signals import fit_sinusoid_drift
 from lbm.analytic import oscillating_sphere_response
 
 _BASE = {"box_over_radius": 6.0, "cycles": 6.0, "fit_cycles": 3.0}
+
+#: The product path (emlbdem validate oscillating: CoupledSimulation + LIGGGHTS, periodic
+#: cube of side 6a, lattice.inner_fluid = measured; the physics of _BASE), measured:
+#:
+#: =====  ======  =====  ==========  =======================
+#: a/dx   tau     L      error |X|   velocity lag / ref
+#: =====  ======  =====  ==========  =======================
+#: 2      0.545   12     +0.90 %     1.133 / 1.195 (-5.2 %)
+#: 3      0.568   18     -3.53 %     1.151 / 1.195 (-3.7 %)
+#: 4      0.591   24     -4.33 %     1.157 / 1.195 (-3.2 %)
+#: 6      0.636   36     -3.81 %     1.163 / 1.195 (-2.7 %)
+#: =====  ======  =====  ==========  =======================
+#:
+#: The amplitude error changes sign between a/dx 2 and 3 and levels off near -4 % (the
+#: periodic images and the weak compressibility of the lattice fluid, see the side path's
+#: notes), so each bound holds at its own resolution.  At a/dx = 2: |X| within 2 %
+#: (measured +0.90 %), the lag's relative error within 2 points of its measured -5.16 %
+#: on both sides (a bound of 7 % on its size let a lag 10 % too long pass: +4.3 %), and
+#: the driver's |X| error within 0.5 points of the side path's (+0.90 % against +0.97 %).
+#: The runs are deterministic (same numbers on every run).
+DRIVER_AT_2 = {"amplitude": 0.02, "phase_measured": -0.0516, "phase_margin": 0.02,
+               "agreement": 0.005}
+#: The side path's velocity lag minus the reference at a/dx = 2, measured -0.0771 rad
+#: (1.1177 against 1.1948 rad), and the band around it: 0.02 rad, a quarter of the
+#: distance to the reference; a lag 10 % too long moves it by +0.11 rad.
+SIDE_LAG_AT_2 = (-0.0771, 0.02)
 
 
 def test_fit_recovers_sinusoid_with_drift():
@@ -89,8 +116,8 @@ def test_amplitude_at_moderate_resolution():
     # changes sign between 2 and 3, so 2 % at a/dx = 2 is a small margin over the
     # measured value, not a claim of convergence (that is the slow test's job)
     assert abs(res.rel_error) < 0.02
-    # the velocity lag converges from below, 1.118 rad measured vs 1.195: 0.1 rad bound
-    assert abs(res.phase_lag - res.phase_ref) < 0.1
+    # the velocity lag is below the reference, 1.118 rad measured vs 1.195 (SIDE_LAG_AT_2)
+    assert res.phase_lag - res.phase_ref == pytest.approx(SIDE_LAG_AT_2[0], abs=SIDE_LAG_AT_2[1])
     # the fit must describe the data: residual 2 % of the amplitude measured (start-up
     # transient and footprint noise); 5 % would mean the response is not sinusoidal
     assert res.fit_residual < 0.05
@@ -109,3 +136,77 @@ def test_amplitude_within_5_percent_and_trend():
     # trend: the lag error shrinks with resolution (0.055 -> 0.046 rad measured)
     lag_err = [abs(r.phase_lag - r.phase_ref) for r in results]
     assert lag_err[1] < lag_err[0]
+
+
+# ------------------------------------------------------------------ the product path
+
+
+def test_driver_scene_is_the_lattice_case():
+    """The SI scene of ``validate oscillating`` is the side path's lattice case: same tau,
+    periodic cube, force amplitude and frequency (unit conversions only: rel 1e-12)."""
+    from coupling.checks.oscillating import DRIVER_SI, driver_case, driver_scene
+    from coupling.scene import scene_from_dict
+
+    case = driver_case(3.0)
+    scene = scene_from_dict(driver_scene(case))
+    d = scene.derived
+    assert d.tau == pytest.approx(case.tau, rel=1e-12)
+    assert d.nodes == (case.box_nodes,) * 3 and scene.domain.periodic == (True,) * 3
+    assert scene.lattice.inner_fluid == "measured" and not scene.coulomb.enabled
+    dx, dt = scene.lattice.dx_m, d.lbm_dt_s
+    e = scene.electric
+    assert 2 * math.pi * e.frequency_hz * dt == pytest.approx(case.omega, rel=1e-12)
+    force = DRIVER_SI["charge_c"] * e.amplitude_n_c[0] * dt**2 / (1000.0 * dx**4)
+    assert force == pytest.approx(case.force_amplitude, rel=1e-12)
+    assert scene.particles[0].diameter_m / dx == pytest.approx(2 * case.radius, rel=1e-12)
+
+
+def test_driver_agrees_with_the_side_path(tmp_path):
+    """a/dx = 2 through CoupledSimulation + LIGGGHTS and through the side path: both within
+    their tolerances of Landau & Lifshitz, and of each other."""
+    from coupling.checks.oscillating import driver_case, run_driver_case
+
+    case = driver_case(2.0)
+    drv = run_driver_case(case, tmp_path)
+    side = run_oscillating_sphere(case)
+    assert drv["status"] == "completed"
+    # DRIVER_AT_2 (below): the driver's measured errors at a/dx = 2
+    assert abs(drv["amplitude_error"]) < DRIVER_AT_2["amplitude"]
+    assert drv["phase_error"] == pytest.approx(DRIVER_AT_2["phase_measured"],
+                                               abs=DRIVER_AT_2["phase_margin"])
+    # the side path's own bounds (test_amplitude_at_moderate_resolution)
+    assert abs(side.rel_error) < 0.02
+    assert side.phase_lag - side.phase_ref == pytest.approx(SIDE_LAG_AT_2[0],
+                                                            abs=SIDE_LAG_AT_2[1])
+    # the two implement the same model (IMB, interior momentum given back, force held
+    # over the step at its midpoint value); what differs is the DEM integration of the
+    # particle (LIGGGHTS' substeps against one explicit update per LBM step)
+    assert abs(drv["amplitude_error"] - side.rel_error) < DRIVER_AT_2["agreement"]
+
+
+def test_product_path_within_5_percent_at_a_dx_4(tmp_path):
+    """The acceptance of ``validate oscillating``: amplitude and velocity lag within 5 %
+    of Landau & Lifshitz at a/dx = 4 through the driver (measured -4.33 % and -3.2 %,
+    the table above DRIVER_AT_2)."""
+    from coupling.checks.oscillating import driver_acceptance, driver_case, run_driver_case
+
+    row = run_driver_case(driver_case(4.0), tmp_path)
+    accept = driver_acceptance([row])
+    assert accept["passed"] is True, row
+
+
+def test_validate_oscillating_cli_json(tmp_path, capsys):
+    from coupling.cli import main
+
+    assert main(["validate", "oscillating", "--json", "--radii", "2",
+                 "--out", str(tmp_path)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    (row,) = out["rows"]
+    assert row["a_over_dx"] == 2.0 and row["status"] == "completed"
+    assert abs(row["amplitude_error"]) < DRIVER_AT_2["amplitude"]
+    assert row["phase_error"] == pytest.approx(DRIVER_AT_2["phase_measured"],
+                                               abs=DRIVER_AT_2["phase_margin"])
+    # no a/dx = 4 row: the acceptance cannot be judged, which is not a failure
+    assert out["acceptance"]["passed"] is None
+    with pytest.raises(SystemExit):
+        main(["validate", "oscillating", "--radii", "0.2"])
