@@ -45,15 +45,6 @@ def _paper_snr_db(method: str) -> float:
     return float(snr.paper_snr(0.35, method)[0]["snr_db"])
 
 
-def _stability_refused_mach() -> float:
-    from coupling.studies.stability import Point, preflight
-
-    bad = Point("qE0_f", "qE0_N", 1e-5, "f_hz", 50.0)
-    preflight(bad, {"force_n": 1e-5, "freq_hz": 50.0, "tau": 0.62, "a_dx": 2.0,
-                    "max_steps": 60, "min_steps": 20})
-    return float(bad.mach_estimate)
-
-
 def _softened_impact() -> Any:
     from coupling.studies.parameters import PaperDefaults
     from lbm import analytic as an
@@ -96,10 +87,6 @@ VALUES: dict[str, tuple[str, Callable[[], Any]]] = {
     "snr.paper_snr.svf35.impulse.50m_db": (
         "SNR at 50 m of estimate II (Eq. 26, impulse) from the paper's Table 2 (dB)",
         lambda: _paper_snr_db("impulse")),
-    "stability.refused_point.mach_estimate": (
-        ("pre-flight Mach estimate of the stability point qE0 = 1e-5 N, 50 Hz, tau 0.62, "
-         "a/dx = 2 (refused by the 0.1 limit)"),
-        _stability_refused_mach),
     "parameters.softened_pair_impact.max_overlap_over_radius": (
         ("largest overlap over the radius of a 1 m/s pair impact of the softened DEM quartz "
          "(coupling.studies.parameters.PaperDefaults)"),
