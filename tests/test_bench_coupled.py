@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+import pytest
 
 from coupling.checks import bench_coupled
 from coupling.scene import scene_from_dict
@@ -64,6 +65,7 @@ def test_plain_lbm_reference_has_the_rock_mask(monkeypatch):
     assert fl.shape == (46, 80, 80) and np.array_equal(fl.solid, mask) and mask.any()
 
 
+@pytest.mark.slow  # the bench at its own length on the 80 x 80 x 46 fracture scene
 def test_bench_fracture_35_runs(tmp_path):
     """The bench's own run length (20 and 60 coupled steps), 3 repeats (medians; the
     command's default is 5) of every variant: per-part costs and both target ratios

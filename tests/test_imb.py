@@ -417,6 +417,7 @@ def test_wall_mask_layers_equal_domain_face_walls():
     np.testing.assert_allclose(walls.torque, faces.torque, rtol=1e-10, atol=1e-16)
 
 
+@pytest.mark.slow  # compiles the float32 IMB kernels: minutes cold
 def test_float32_forces_agree_with_float64():
     """float32 populations: forces within float32 precision of the float64 run."""
     shape = (12, 12, 12)

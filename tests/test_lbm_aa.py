@@ -48,9 +48,12 @@ def _pair(shape, periodic, solid, dtype, forcing="strack_cook"):
     return out
 
 
-@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+# float32 on the threaded (LARGE) kernels compiles a further set of specialisations that
+# the default tier leaves to the slow tier; float32 on the serial kernels stays in it
+@pytest.mark.parametrize("dtype, shape", [
+    (np.float64, SMALL), (np.float64, LARGE), (np.float32, SMALL),
+    pytest.param(np.float32, LARGE, marks=pytest.mark.slow)])
 @pytest.mark.parametrize("periodic", PERIODIC)
-@pytest.mark.parametrize("shape", [SMALL, LARGE])
 def test_aa_equals_two_array(shape, periodic, dtype):
     solid = _mask(shape)
     ref, aa = _pair(shape, periodic, solid, dtype)
