@@ -61,7 +61,19 @@ def _on_process_exit(sim: Any, code: int, h5: Any, t_start: float) -> None:
 
 def run_simulation(sim: Any, resume_from: str | Path | None = None) -> RunSummary:
     """Run ``sim`` (a :class:`coupling.driver.CoupledSimulation`) to the scene's end; see
-    :meth:`coupling.driver.CoupledSimulation.run` for what it raises."""
+    :meth:`coupling.driver.CoupledSimulation.run` for what it raises.
+
+    When numba compiles a kernel (not found in its cache) during the build or a step, one
+    line on stderr says so before it starts (:func:`coupling.warmup.compile_notice`), and
+    the progress bar's clock leaves out the steps that compiled.
+    """
+    from coupling.warmup import compile_log, compile_notice
+
+    with compile_log(compile_notice()) as compiled:
+        return _run_simulation(sim, resume_from, compiled)
+
+
+def _run_simulation(sim: Any, resume_from: str | Path | None, compiled: Any) -> RunSummary:
     if resume_from is not None:
         sim.restore(resume_from)
     elif not sim.active_parts:
@@ -85,8 +97,11 @@ def run_simulation(sim: Any, resume_from: str | Path | None = None) -> RunSummar
             sim._remember_good()
             sim.timings["health"] += time.perf_counter() - t0
             while sim.step < sim.n_steps and not stop.requested:
+                n_compiled = len(compiled.records)
                 sim._coupled_step(h5, vtk)
                 if bar is not None:
+                    if len(compiled.records) != n_compiled:
+                        bar.unpause()  # the step's compile time is not the run's rate
                     bar.update(1)
                     if sim.step % 20 == 0:
                         bar.set_postfix_str(f"t={sim.step * sim.step_dt_s:.4g} s")
