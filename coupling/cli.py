@@ -38,6 +38,7 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
                      "reproduce the studies of Leonardi et al. (2016)"),
     ("study", "tradeoff"): ("coupling.studies.tradeoff", "speed against accuracy"),
     ("study", "stability"): ("coupling.studies.stability", "stability map at the extremes"),
+    ("warmup",): ("coupling.warmup", "compile a scene's numba kernels ahead of its first run"),
 }
 
 

@@ -1,25 +1,34 @@
-"""Say when a run compiles its numba kernels.
+"""Compile a scene's numba kernels ahead of its run (``emlbdem warmup``), and say when a
+run compiles them.
 
 numba compiles a kernel on its first call with a new type signature and keeps the machine
-code in its disk cache (``cache=True``).  On a fresh install the
+code in its disk cache (``cache=True``; :mod:`lbm` says where).  On a fresh install the
 first coupled step of a scene therefore spends minutes in LLVM (docs/performance.md lists
-the kernels and their compile times).  Here:
+the kernels and their compile times).  Two things here make that visible and optional:
 
 * :class:`CompileLog` listens to numba's ``numba:compile`` events, which numba raises only
   when it really compiles (a signature found in the disk cache raises none).  Its first
   event calls a callback; :func:`compile_notice` is the one a run installs, printing one
   line on stderr before the compilation starts.
+* :func:`warm_scene` runs one coupled step of a scene (its own lattice, so the same
+  serial or threaded kernels and specialisations as the real run) in a scratch folder,
+  which fills the cache; ``emlbdem warmup`` runs it for one or more scenes, in parallel
+  processes with ``--jobs``, and prints what was compiled and how long it took.
 """
 
 from __future__ import annotations
 
+import argparse
 import sys
+import tempfile
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from typing import Any, TextIO
 
 from numba.core import event as _event
+
+import lbm  # noqa: F401 - sets the cache folder when the package's is read-only
 
 #: Seconds the first coupled step of the bundled default scene spends compiling from an
 #: empty cache on the 2-core machine of docs/performance.md: the "~N s" of the notice.
@@ -89,12 +98,116 @@ def compile_log(on_first: Callable[[], None] | None = None) -> Iterator[CompileL
         _event.unregister("numba:compile", log)
 
 
+#: True while :func:`warm_scene` runs: it reports the compilations itself.
+_quiet = False
+
+
 def compile_notice(stream: TextIO | None = None) -> Callable[[], None]:
     """A :class:`CompileLog` callback printing the one-line notice of a first compile
     (through tqdm, so that a progress bar on the same stream stays intact)."""
     def notice() -> None:
         from tqdm import tqdm
 
+        if _quiet:
+            return
+
         tqdm.write(f"emlbdem: compiling kernels for this machine, once: ~{COMPILE_ESTIMATE_S} s"
-                   "", file=stream or sys.stderr)
+                   " ('emlbdem warmup' does it ahead)", file=stream or sys.stderr)
     return notice
+
+
+def cache_location() -> str:
+    """Where numba caches the compiled kernels of this process."""
+    import numba
+
+    return numba.config.CACHE_DIR or "__pycache__ next to the package's sources"
+
+
+def _load(scene: str | None) -> tuple[str, Any, str, Any]:
+    """(name, Scene, TOML text, base folder) of a bundled scene name or a TOML path."""
+    from pathlib import Path
+
+    from coupling.scene import bundled_scene_names, bundled_scene_text, scene_from_toml
+
+    if scene is None or scene in bundled_scene_names():
+        name = scene or "default"
+        text = bundled_scene_text(name)
+        return name, scene_from_toml(text, source=f"bundled scene {name!r}"), text, None
+    path = Path(scene)
+    text = path.read_text(encoding="utf-8")
+    return str(path), scene_from_toml(text, source=str(path)), text, path.parent
+
+
+def warm_scene(scene: str | None = None) -> dict[str, Any]:
+    """Compile the kernels of ``scene`` (a bundled name or a TOML path; default the bundled
+    default scene) by running its first coupled step in a scratch folder.
+
+    Returns ``{"scene", "seconds", "compile_s", "kernels": [(name, signatures, s)]}``.
+    """
+    from coupling.driver import CoupledSimulation
+
+    global _quiet
+    t0 = time.perf_counter()
+    name, sc, text, base = _load(scene)
+    _quiet = True
+    try:
+        with (tempfile.TemporaryDirectory(prefix="emlbdem-warmup-") as out,
+              compile_log() as log,
+              CoupledSimulation(sc, out, scene_toml=text, base_dir=base,
+                                progress=False) as sim):
+            sim.n_steps = min(sim.n_steps, 1)
+            sim.run()
+    finally:
+        _quiet = False
+    return {"scene": name, "seconds": time.perf_counter() - t0, "compile_s": log.seconds,
+            "kernels": log.table()}
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--scene", action="append", default=None, metavar="S",
+                        help="bundled scene name or TOML file (repeatable; default: the "
+                             "bundled default scene)")
+    parser.add_argument("--jobs", type=int, default=1, metavar="N",
+                        help="scenes compiled at once, in separate processes (default 1)")
+
+
+def _report(result: dict[str, Any], stream: TextIO) -> None:
+    kernels = result["kernels"]
+    print(f"{result['scene']}: compiled {sum(k[1] for k in kernels)} kernel signatures in "
+          f"{result['compile_s']:.1f} s ({result['seconds']:.1f} s in all)", file=stream)
+    for name, n, s in kernels:
+        print(f"  {s:7.1f} s  {n:3d} x  {name}", file=stream)
+
+
+def main(args: argparse.Namespace) -> int:
+    from coupling.scene import SceneError
+
+    scenes = args.scene or [None]
+    if not isinstance(args.jobs, int) or args.jobs < 1:
+        print(f"emlbdem warmup: --jobs must be an integer >= 1, got {args.jobs!r}",
+              file=sys.stderr)
+        return 2
+    for s in scenes:  # every scene readable and valid before any compiles
+        try:
+            _load(s)
+        except (OSError, SceneError, ValueError) as exc:
+            print(f"emlbdem warmup: scene {s!r}: {exc}", file=sys.stderr)
+            return 2
+    print(f"numba cache: {cache_location()}")
+    print(f"compiling the kernels of {', '.join(s or 'default' for s in scenes)} "
+          f"(one coupled step each; ~{COMPILE_ESTIMATE_S} s per scene from an empty cache)",
+          flush=True)
+    if args.jobs == 1 or len(scenes) == 1:
+        results = [warm_scene(s) for s in scenes]
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        # spawn: LIGGGHTS and numba's thread pool do not survive a fork
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=min(args.jobs, len(scenes)),
+                                 mp_context=ctx) as pool:
+            results = list(pool.map(warm_scene, scenes))
+    for r in results:
+        _report(r, sys.stdout)
+    return 0

@@ -1,10 +1,11 @@
-"""The compile log and notice (:mod:`coupling.warmup`)."""
+"""The compile log and notice (:mod:`coupling.warmup`) and ``emlbdem warmup``."""
 
 from __future__ import annotations
 
 import os
 import subprocess
 import sys
+import tempfile
 import time
 
 from numba import njit
@@ -101,3 +102,66 @@ def test_a_run_that_compiles_says_so_once_and_its_bar_leaves_the_compile_out(
     assert summary.status == "completed" and len(calls) == sim.n_steps == 4
     assert capsys.readouterr().err.count(NOTICE) == 1
     assert elapsed < 1.5, elapsed
+
+
+def test_warm_scene_runs_one_step_in_a_scratch_folder(tmp_path, monkeypatch, capsys):
+    toml = tmp_path / "small.toml"
+    toml.write_text("""
+[domain]
+kind = "box"
+size_m = [2.4e-3, 2.4e-3, 2.4e-3]
+wall_material = "q"
+[fluid]
+density_kg_m3 = 1000.0
+viscosity_pa_s = 1e-3
+[lattice]
+dx_m = 1.5e-4
+tau = 0.62
+[[particles]]
+position_m = [1.2e-3, 1.2e-3, 1.2e-3]
+diameter_m = 6e-4
+density_kg_m3 = 2650.0
+charge_c = 5e-16
+material = "q"
+[materials.q]
+youngs_modulus_pa = 1e7
+poisson_ratio = 0.17
+restitution = 0.9
+friction = 0.5
+[dem]
+substeps = 200
+[fields.electric]
+amplitude_n_c = [1e9, 0.0, 0.0]
+frequency_hz = 50.0
+[run]
+seconds = 0.1
+""")
+    (tmp_path / "scratch").mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "scratch"))
+    steps = []
+    real = CoupledSimulation._coupled_step
+
+    def compiling_step(self, h5, vtk):  # a step that compiles for 0.2 s
+        steps.append(self.step)
+        with event.trigger_event("numba:compile", data={"dispatcher": real}):
+            time.sleep(0.2)
+        real(self, h5, vtk)
+
+    monkeypatch.setattr(CoupledSimulation, "_coupled_step", compiling_step)
+    r = warmup.warm_scene(str(toml))
+    assert steps == [0]  # one coupled step of the ~111 the scene asks for
+    assert r["scene"] == str(toml) and r["seconds"] > 0.0
+    assert r["compile_s"] >= 0.2
+    assert any(name.endswith("_coupled_step") and n == 1 for name, n, _s in r["kernels"])
+    assert NOTICE not in capsys.readouterr().err  # warmup reports the compilations itself
+    assert list((tmp_path / "scratch").iterdir()) == []  # the scratch folder is gone
+
+
+def test_warmup_refuses_a_bad_scene_before_compiling(tmp_path, capsys):
+    from coupling.cli import main
+
+    assert main(["warmup", "--scene", str(tmp_path / "missing.toml")]) == 2
+    err = capsys.readouterr().err
+    assert "missing.toml" in err and "warmup" in err
+    assert main(["warmup", "--jobs", "0"]) == 2
+    assert "--jobs must be an integer >= 1, got 0" in capsys.readouterr().err
