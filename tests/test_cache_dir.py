@@ -51,8 +51,9 @@ def _run_probe(pkg: Path, xdg: Path) -> subprocess.CompletedProcess:
     env.update(PYTHONPATH=str(pkg), XDG_CACHE_HOME=str(xdg), NUMBA_NUM_THREADS="1")
     # numba first: lbm then sets the folder in numba.config as well as in the environment
     code = "import numba, lbm, lbm._probe; assert lbm._probe.plus_one(1) == 2"
-    return subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
-                          text=True, timeout=300, check=True)
+    # cwd: python -c puts it first on sys.path, ahead of PYTHONPATH
+    return subprocess.run([sys.executable, "-c", code], env=env, cwd=pkg,
+                          capture_output=True, text=True, timeout=300, check=True)
 
 
 def test_kernels_of_a_read_only_package_are_cached_in_the_user_folder(tmp_path):

@@ -52,7 +52,8 @@ def _pair(shape, periodic, solid, dtype, forcing="strack_cook"):
 # the default tier leaves to the slow tier; float32 on the serial kernels stays in it
 @pytest.mark.parametrize("dtype, shape", [
     (np.float64, SMALL), (np.float64, LARGE), (np.float32, SMALL),
-    pytest.param(np.float32, LARGE, marks=pytest.mark.slow)])
+    pytest.param(np.float32, LARGE, marks=pytest.mark.slow)],
+    ids=["float64-small", "float64-large", "float32-small", "float32-large"])
 @pytest.mark.parametrize("periodic", PERIODIC)
 def test_aa_equals_two_array(shape, periodic, dtype):
     solid = _mask(shape)
