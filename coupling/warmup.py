@@ -47,43 +47,55 @@ def _kernel_name(dispatcher: Any) -> str:
 class CompileLog(_event.Listener):
     """The numba compilations seen while installed (:func:`compile_log`).
 
-    ``records`` holds ``(kernel, seconds, own_seconds, depth)`` per compiled signature, in
-    the order they finished: ``seconds`` includes the kernels it called that were compiled
-    inside it (``depth`` > 0 for those), ``own_seconds`` does not.  ``on_first()`` runs
+    ``records`` holds ``(kernel, seconds, own_seconds, depth, own_cpu_seconds)`` per
+    compiled signature, in the order they finished: ``seconds`` (wall) includes the kernels
+    it called that were compiled inside it (``depth`` > 0 for those), ``own_seconds`` does
+    not; ``own_cpu_seconds`` is the process's CPU time over the same span (numba compiles
+    in one thread, so on a loaded machine this is the figure that compares).  ``on_first()`` runs
     just before the first compilation starts.
     """
 
     def __init__(self, on_first: Callable[[], None] | None = None) -> None:
         self.on_first = on_first
-        self.records: list[tuple[str, float, float, int]] = []
+        self.records: list[tuple[str, float, float, int, float]] = []
         self._stack: list[list[Any]] = []
 
     def on_start(self, event: Any) -> None:
         if self.on_first is not None:
             first, self.on_first = self.on_first, None
             first()
-        self._stack.append([_kernel_name(event.data["dispatcher"]), time.perf_counter(), 0.0])
+        self._stack.append([_kernel_name(event.data["dispatcher"]), time.perf_counter(), 0.0,
+                            time.process_time(), 0.0])
 
     def on_end(self, event: Any) -> None:
-        name, t0, inner = self._stack.pop()
+        name, t0, inner, c0, inner_cpu = self._stack.pop()
         seconds = time.perf_counter() - t0
+        cpu = time.process_time() - c0
         if self._stack:
             self._stack[-1][2] += seconds
-        self.records.append((name, seconds, seconds - inner, len(self._stack)))
+            self._stack[-1][4] += cpu
+        self.records.append((name, seconds, seconds - inner, len(self._stack), cpu - inner_cpu))
 
     @property
     def seconds(self) -> float:
         """Wall time spent compiling (the outermost compilations)."""
         return sum(r[1] for r in self.records if r[3] == 0)
 
-    def table(self) -> list[tuple[str, int, float]]:
-        """``(kernel, signatures compiled, own seconds)``, longest first."""
+    @property
+    def cpu_seconds(self) -> float:
+        """CPU time spent compiling (the outermost compilations)."""
+        return sum(r[4] for r in self.records if r[3] == 0)
+
+    def table(self) -> list[tuple[str, int, float, float]]:
+        """``(kernel, signatures compiled, own seconds, own CPU seconds)``, longest first."""
         out: dict[str, list[float]] = {}
-        for name, _s, own, _d in self.records:
-            n_s = out.setdefault(name, [0, 0.0])
-            n_s[0] += 1
-            n_s[1] += own
-        return sorted(((k, int(n), s) for k, (n, s) in out.items()), key=lambda r: -r[2])
+        for name, _s, own, _d, own_cpu in self.records:
+            row = out.setdefault(name, [0, 0.0, 0.0])
+            row[0] += 1
+            row[1] += own
+            row[2] += own_cpu
+        return sorted(((k, int(n), s, c) for k, (n, s, c) in out.items()),
+                      key=lambda r: -r[3])
 
 
 @contextmanager
@@ -142,7 +154,8 @@ def warm_scene(scene: str | None = None) -> dict[str, Any]:
     """Compile the kernels of ``scene`` (a bundled name or a TOML path; default the bundled
     default scene) by running its first coupled step in a scratch folder.
 
-    Returns ``{"scene", "seconds", "compile_s", "kernels": [(name, signatures, s)]}``.
+    Returns ``{"scene", "seconds", "compile_s", "compile_cpu_s",
+    "kernels": [(name, signatures, s, cpu_s)]}`` (wall and CPU seconds).
     """
     from coupling.driver import CoupledSimulation
 
@@ -160,7 +173,7 @@ def warm_scene(scene: str | None = None) -> dict[str, Any]:
     finally:
         _quiet = False
     return {"scene": name, "seconds": time.perf_counter() - t0, "compile_s": log.seconds,
-            "kernels": log.table()}
+            "compile_cpu_s": log.cpu_seconds, "kernels": log.table()}
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -174,9 +187,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def _report(result: dict[str, Any], stream: TextIO) -> None:
     kernels = result["kernels"]
     print(f"{result['scene']}: compiled {sum(k[1] for k in kernels)} kernel signatures in "
-          f"{result['compile_s']:.1f} s ({result['seconds']:.1f} s in all)", file=stream)
-    for name, n, s in kernels:
-        print(f"  {s:7.1f} s  {n:3d} x  {name}", file=stream)
+          f"{result['compile_s']:.1f} s wall, {result['compile_cpu_s']:.1f} s CPU "
+          f"({result['seconds']:.1f} s in all)", file=stream)
+    print("     wall s     CPU s  signatures  kernel", file=stream)
+    for name, n, s, cpu in kernels:
+        print(f"  {s:9.1f} {cpu:9.1f}  {n:10d}  {name}", file=stream)
 
 
 def main(args: argparse.Namespace) -> int:

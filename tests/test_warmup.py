@@ -38,12 +38,13 @@ def test_compile_log_records_each_new_signature_once():
     assert firsts == [1]
     names = [r[0].rsplit(".", 1)[-1] for r in log.records]
     assert names.count("outer") == 2 and names.count("inner") == 2
-    table = {name.rsplit(".", 1)[-1]: (n, s) for name, n, s in log.table()}
+    table = {name.rsplit(".", 1)[-1]: (n, s) for name, n, s, _cpu in log.table()}
     assert table["outer"][0] == 2 and table["inner"][0] == 2
     top = [r for r in log.records if r[3] == 0]
     # the outer compilations hold the inner ones: the total counts each second once
     assert log.seconds == sum(r[1] for r in top)
-    assert all(r[2] <= r[1] for r in log.records)
+    assert log.cpu_seconds == sum(r[4] for r in top)
+    assert all(r[2] <= r[1] and r[4] >= 0.0 for r in log.records)
     assert outer(3) == 7 and len(log.records) == 4  # uninstalled: nothing more recorded
 
 
@@ -152,7 +153,7 @@ seconds = 0.1
     assert steps == [0]  # one coupled step of the ~111 the scene asks for
     assert r["scene"] == str(toml) and r["seconds"] > 0.0
     assert r["compile_s"] >= 0.2
-    assert any(name.endswith("_coupled_step") and n == 1 for name, n, _s in r["kernels"])
+    assert any(name.endswith("_coupled_step") and n == 1 for name, n, _s, _c in r["kernels"])
     assert NOTICE not in capsys.readouterr().err  # warmup reports the compilations itself
     assert list((tmp_path / "scratch").iterdir()) == []  # the scratch folder is gone
 
