@@ -146,6 +146,9 @@ def _load(scene: str | None) -> tuple[str, Any, str, Any]:
         text = bundled_scene_text(name)
         return name, scene_from_toml(text, source=f"bundled scene {name!r}"), text, None
     path = Path(scene)
+    if not path.is_file():
+        raise ValueError(f"not a bundled scene ({', '.join(bundled_scene_names())}) nor a "
+                         f"file: {scene!r}")
     text = path.read_text(encoding="utf-8")
     return str(path), scene_from_toml(text, source=str(path)), text, path.parent
 
@@ -189,7 +192,8 @@ def _report(result: dict[str, Any], stream: TextIO) -> None:
     print(f"{result['scene']}: compiled {sum(k[1] for k in kernels)} kernel signatures in "
           f"{result['compile_s']:.1f} s wall, {result['compile_cpu_s']:.1f} s CPU "
           f"({result['seconds']:.1f} s in all)", file=stream)
-    print("     wall s     CPU s  signatures  kernel", file=stream)
+    if kernels:
+        print("     wall s     CPU s  signatures  kernel", file=stream)
     for name, n, s, cpu in kernels:
         print(f"  {s:9.1f} {cpu:9.1f}  {n:10d}  {name}", file=stream)
 

@@ -163,6 +163,6 @@ def test_warmup_refuses_a_bad_scene_before_compiling(tmp_path, capsys):
 
     assert main(["warmup", "--scene", str(tmp_path / "missing.toml")]) == 2
     err = capsys.readouterr().err
-    assert "missing.toml" in err and "warmup" in err
+    assert "missing.toml" in err and "not a bundled scene (default, " in err
     assert main(["warmup", "--jobs", "0"]) == 2
     assert "--jobs must be an integer >= 1, got 0" in capsys.readouterr().err
