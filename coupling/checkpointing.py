@@ -243,8 +243,9 @@ def write(sim: Any) -> tuple[Path, int]:
         arrays.update(fluid_f=f, fluid_time_step=np.array(time_step))
     if sim.imb is not None:
         arrays.update(object_state(sim.imb, "imb_"))
-    if sim._inner is not None:
-        arrays.update(object_state(sim._inner, "inner_"))
+    inner = getattr(sim, "_inner", None)  # coupling.forces.InnerFluid, when on
+    if inner is not None:
+        arrays.update(object_state(inner, "inner_"))
     arrays.update(hydro_force_n=sim._hydro_force, hydro_torque_nm=sim._hydro_torque,
                   em_force_n=sim._em_force, em_force_time_s=np.array(sim._em_force_time))
     path = write_checkpoint(out / CHECKPOINT_NAME, arrays, step, step * sim.step_dt_s,
@@ -327,8 +328,9 @@ def restore(sim: Any, ck: Checkpoint) -> None:
         sim.fluid.set_state((int(a["fluid_time_step"]), f))
     if sim.imb is not None:
         load_object_state(sim.imb, a, "imb_")
-    if sim._inner is not None:
-        load_object_state(sim._inner, a, "inner_")
+    inner = getattr(sim, "_inner", None)
+    if inner is not None:
+        load_object_state(inner, a, "inner_")
     if sim.dem is not None:
         pos, vel, om = sim._dem_state()
         for name, now in (("dem_positions_m", pos), ("dem_velocities_m_s", vel),

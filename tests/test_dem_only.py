@@ -51,7 +51,7 @@ def test_em_interval_records_the_time_liggghts_integrated(tmp_path):
         steps = f["particles/step"][:]
         times = f["particles/time_s"][:]
         v_rec = f["particles/velocity_m_s"][:, 0, :]
-    np.testing.assert_array_equal(steps, np.arange(30, n + 1, 30))
+    np.testing.assert_array_equal(steps, np.arange(0, n + 1, 30))  # from the initial state
     assert steps[-1] == ntimestep
     # the recorded time is the step count times the DEM step, as LIGGGHTS integrated it
     np.testing.assert_allclose(times, steps * dt, rtol=1e-15, atol=0.0)

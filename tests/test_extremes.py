@@ -255,7 +255,7 @@ def test_particle_through_wall_in_one_step_is_guarded(tmp_path):
     from coupling.driver import SimulationError
 
     d = dem_only_dict(fields={"electric": {"amplitude_n_c": [1e9, 0.0, 0.0],
-                                           "frequency_hz": 0.0, "phase_rad": math.pi / 2}},
+                                           "frequency_hz": 0.0}},
                       run={"seconds": 20 * 4.5e-6})
     d["particles"][0]["charge_c"] = 1e-6
     with pytest.raises(SimulationError) as err:

@@ -125,7 +125,7 @@ def records(out: Path) -> dict[str, np.ndarray]:
 def assert_same_records(a: Path, b: Path, steps: int = N_STEPS) -> None:
     ra, rb = records(a), records(b)
     assert sorted(ra) == sorted(rb)
-    assert np.array_equal(rb["particles/step"], np.arange(1, steps + 1))  # no gap, no dup
+    assert np.array_equal(rb["particles/step"], np.arange(0, steps + 1))  # no gap, no dup
     assert np.array_equal(rb["walls/step"], np.arange(1, steps + 1))
     for name in ra:
         assert ra[name].dtype == rb[name].dtype and np.array_equal(ra[name], rb[name]), name
@@ -250,7 +250,7 @@ def test_resume_with_another_scene_is_refused_naming_the_keys(tmp_path):
     scene = write_scene(tmp_path, d)
     b = tmp_path / "B"
     assert run_cli(scene, "--out", b, hook="10:SIGINT").returncode == 130
-    d["fields"]["electric"]["amplitude_n_c"] = [2e9, 0.0, 0.0]
+    d["fields"]["electric"]["amplitude_n_c"] = [1.1e9, 0.0, 0.0]  # start-up Mach still < 0.1
     d["materials"]["q"]["friction"] = 0.4
     d["run"] = {"seconds": 80 * STEP_S}  # the end may change: it is not the state
     other = write_scene(tmp_path, d, "other.toml")
@@ -428,6 +428,6 @@ def test_fracture_with_wall_contacts_killed_and_resumed_is_bitwise(tmp_path):
     assert summary_of(b)["resumed_from_step"] == 420
     ra, rb = records(a), records(b)
     assert np.array_equal(rb["walls/step"], np.arange(10, steps + 1, 10))
-    assert np.array_equal(rb["particles/step"], np.arange(10, steps + 1, 10))
+    assert np.array_equal(rb["particles/step"], np.arange(0, steps + 1, 10))
     for name in ra:
         assert np.array_equal(ra[name], rb[name]), name

@@ -99,7 +99,7 @@ def test_bench_fracture_box_scene():
     assert vol == pytest.approx(0.35, abs=0.001)
     assert s.derived.nodes == (80, 80, 48)
     v = bench_coupled.variants(bench_coupled.fracture_box_scene_dict(), 3)
-    assert set(v) == {"full", "coulomb_off", "em_off"}
+    assert set(v) == {"full", "coulomb_off", "em_off", "moving"}
     assert scene_from_dict(v["full"]).derived.n_steps == 3
     assert "fields" not in v["em_off"] and v["em_off"]["coulomb"]["enabled"] is False
 

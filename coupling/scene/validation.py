@@ -285,7 +285,8 @@ def _check_scene(s: Scene, p: _Problems) -> Derived | None:
 
     # particle speeds (steady and start-up) and the lattice Mach pre-flight
     speed = peak = mach = peak_mach = None
-    if _usable(s.fluid) and s.electric is not BROKEN:
+    if _usable(s.fluid) and all(part is not BROKEN for part in
+                                (s.electric, s.magnetic, s.gravity)):
         bodies = _bodies(s)
         speed = particle_speed_estimate(s, bodies)
         peak = startup_speed_estimate(s, bodies)
