@@ -95,7 +95,7 @@ def test_resume_refuses_foreign_old_and_past_the_end_checkpoints(tmp_path):
         ckp.read_for_resume(tmp_path, sim.scene)
     d = copy.deepcopy(SMALL_CHARGED_BOX)
     d["run"] = {"seconds": 10 * 0.9e-3}
-    d["fields"]["electric"]["amplitude_n_c"] = [2e9, 0.0, 0.0]
+    d["fields"]["electric"]["amplitude_n_c"] = [1.1e9, 0.0, 0.0]  # start-up Mach < 0.1
     with pytest.raises(ckp.ResumeError, match=r"fields\.electric\.amplitude_n_c"):
         ckp.read_for_resume(tmp_path, scene_from_dict(d))
     ckp.write_checkpoint(tmp_path / ckp.CHECKPOINT_NAME, {"f": np.zeros(3)}, 2, 2e-3)

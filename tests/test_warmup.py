@@ -86,7 +86,7 @@ def test_a_run_that_compiles_says_so_once_and_its_bar_leaves_the_compile_out(
             with event.trigger_event("numba:compile", data={"dispatcher": step}):
                 time.sleep(1.5)
         calls.append(1)
-        step(h5, vtk)
+        return step(h5, vtk)
 
     bars = []
 
@@ -146,7 +146,7 @@ seconds = 0.1
         steps.append(self.step)
         with event.trigger_event("numba:compile", data={"dispatcher": real}):
             time.sleep(0.2)
-        real(self, h5, vtk)
+        return real(self, h5, vtk)
 
     monkeypatch.setattr(CoupledSimulation, "_coupled_step", compiling_step)
     r = warmup.warm_scene(str(toml))
