@@ -32,14 +32,18 @@ def test_preflight_prediction_and_bypass():
     assert bad.preflight == "refused" and "lattice.mach_limit" in bad.preflight_reason
     assert scene is not None  # start-up Mach estimate 0.45 < 1: runnable with the bypass
     # the bypass is the only difference: same physics, same steps; the estimate is the
-    # pre-flight's, the start-up peak (steady 0.2295) times the measured factor
+    # pre-flight's, the start-up peak times the measured factor; the steady one is the
+    # Landau-Lifshitz amplitude (lbm.analytic)
     s = scene_from_dict(scene)
     a, rho_p = 3e-4, 2650.0
     peak = analytic.peak_speed_estimate(3e-6, 2 * math.pi * 50.0, a, rho_p, 1000.0, 1e-3)
     assert bad.mach_estimate == pytest.approx(
         MACH_STARTUP_FACTOR * lattice_mach(peak, s.derived.lbm_dt_s, s.lattice.dx_m),
         rel=1e-12)
-    assert bad.mach_steady == pytest.approx(0.2295, rel=1e-3)
+    steady = analytic.oscillating_sphere_response(3e-6, 2 * math.pi * 50.0, a, rho_p, 1000.0,
+                                                  1e-3).velocity_amplitude_m_s
+    assert bad.mach_steady == pytest.approx(
+        lattice_mach(steady, s.derived.lbm_dt_s, s.lattice.dx_m), rel=1e-12)
     hopeless = Point("qE0_f", "qE0_N", 1e-3, "f_hz", 50.0)
     assert preflight(hopeless, params(1e-3)) is None
     assert hopeless.outcome == "not_runnable"
