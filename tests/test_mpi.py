@@ -51,6 +51,7 @@ def _mpirun(check: str, tmp_path: Path, ranks: int = 2) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+@pytest.mark.slow  # mpirun: two processes compiling their kernels
 @needs_mpi
 def test_two_rank_lattice_equals_the_single_process_solver_bitwise(tmp_path):
     # Own nodes run the single-process code path on the same inputs (lbm.parallel), so
@@ -65,6 +66,7 @@ def test_two_rank_lattice_equals_the_single_process_solver_bitwise(tmp_path):
         assert r["halo_bytes_sent_per_step"] == 2 * 5 * ny * nx * 8
 
 
+@pytest.mark.slow  # mpirun: two processes compiling their kernels
 @needs_mpi
 def test_two_rank_liggghts_follows_the_one_rank_trajectory(tmp_path):
     out = _mpirun("liggghts", tmp_path)
