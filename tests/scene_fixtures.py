@@ -68,3 +68,25 @@ def dump_toml(d: dict[str, Any], prefix: str = "") -> str:
             for item in v:
                 lines += ["", f"[[{name}]]", dump_toml(item, name + ".")]
     return "\n".join(line for line in lines if line is not None) + "\n"
+
+
+def dem_wall_impact(material: str, youngs_modulus_pa: float, diameter_m: float, gap_m: float,
+                    speed_m_s: float, dt_s: float, seconds: float,
+                    particles_interval: int) -> dict[str, Any]:
+    """One sphere of ``material`` (density 2650 kg/m^3, Poisson 0.17, restitution 0.9,
+    friction 0.5) ``gap_m`` clear of the x-low wall of a 2.4 mm box, moving onto it at
+    ``speed_m_s``; no fluid, DEM steps of ``dt_s``."""
+    r = 0.5 * diameter_m
+    return {
+        "domain": {"kind": "box", "size_m": [2.4e-3] * 3, "wall_material": material},
+        "fluid": {"enabled": False},
+        "particles": [{"position_m": [r + gap_m, 1.2e-3, 1.2e-3],
+                       "diameter_m": diameter_m, "density_kg_m3": 2650.0,
+                       "material": material, "velocity_m_s": [-speed_m_s, 0.0, 0.0]}],
+        "materials": {material: {"youngs_modulus_pa": youngs_modulus_pa,
+                                 "poisson_ratio": 0.17, "restitution": 0.9,
+                                 "friction": 0.5}},
+        "dem": {"dt_s": dt_s},
+        "run": {"seconds": seconds},
+        "output": {"particles_interval": particles_interval},
+    }

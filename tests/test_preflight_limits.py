@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scene_fixtures import SMALL_CHARGED_BOX
+from scene_fixtures import SMALL_CHARGED_BOX, dem_wall_impact
 
 from coupling.driver import CoupledSimulation
 from coupling.output import open_results
@@ -92,19 +92,7 @@ def dem_only_bounce(fraction: float) -> dict:
     """One sphere (E = 1e7 Pa) hitting a box wall at 1 m/s (2.8 Rayleigh times of contact),
     no fluid, with DEM steps of ``fraction`` Rayleigh times."""
     t_r = rayleigh_time_step(3e-4, 2650.0, 1e7, 0.17)
-    dt = fraction * t_r
-    return {
-        "domain": {"kind": "box", "size_m": [2.4e-3] * 3, "wall_material": "q"},
-        "fluid": {"enabled": False},
-        "particles": [{"position_m": [0.3001e-3, 1.2e-3, 1.2e-3], "diameter_m": 6e-4,
-                       "density_kg_m3": 2650.0, "material": "q",
-                       "velocity_m_s": [-1.0, 0.0, 0.0]}],
-        "materials": {"q": {"youngs_modulus_pa": 1e7, "poisson_ratio": 0.17,
-                            "restitution": 0.9, "friction": 0.5}},
-        "dem": {"dt_s": dt},
-        "run": {"seconds": 30 * t_r},
-        "output": {"particles_interval": 1},
-    }
+    return dem_wall_impact("q", 1e7, 6e-4, 1e-7, 1.0, fraction * t_r, 30 * t_r, 1)
 
 
 def test_dem_preflight_is_set_at_the_measured_limit_with_its_margin(tmp_path):

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scene_fixtures import dump_toml
+from scene_fixtures import dem_wall_impact, dump_toml
 
 from coupling.scene import SceneError, bundled_scene, load_scene, scene_from_dict
 from coupling.scene.placement import MAX_LISTED, inside_box_problems, overlap_problems
@@ -133,20 +133,8 @@ def test_every_deck_with_moduli_allows_hard_particles():
 def quartz_dem_only(substeps_fraction: float = 0.15) -> dict:
     """One real-quartz sphere (E = 7e10 Pa) bouncing off a box wall, no fluid, with the DEM
     step a fraction of its Rayleigh time."""
-    t_r = rayleigh_time_step(2.5e-4, 2650.0, 7e10, 0.17)
-    dt = substeps_fraction * t_r
-    return {
-        "domain": {"kind": "box", "size_m": [2.4e-3] * 3, "wall_material": "quartz"},
-        "fluid": {"enabled": False},
-        "particles": [{"position_m": [0.2505e-3, 1.2e-3, 1.2e-3], "diameter_m": 5e-4,
-                       "density_kg_m3": 2650.0, "material": "quartz",
-                       "velocity_m_s": [-0.05, 0.0, 0.0]}],
-        "materials": {"quartz": {"youngs_modulus_pa": 7e10, "poisson_ratio": 0.17,
-                                 "restitution": 0.9, "friction": 0.5}},
-        "dem": {"dt_s": dt},
-        "run": {"seconds": 4000 * dt},
-        "output": {"particles_interval": 100},
-    }
+    dt = substeps_fraction * rayleigh_time_step(2.5e-4, 2650.0, 7e10, 0.17)
+    return dem_wall_impact("quartz", 7e10, 5e-4, 5e-7, 0.05, dt, 4000 * dt, 100)
 
 
 def write_toml(d: dict, path: Path) -> Path:

@@ -57,54 +57,11 @@ fracture run (a scene's domain to this geometry, its packing, the DEM deck's var
 :mod:`coupling.scene.fracture`.
 """
 
-from coupling.fracture.geometry import (
-    FractureGeometry,
-    default_fracture_geometry,
-    fluid_volume_m3,
-    lattice_frame,
-    solid_mask,
-    wall_distances_m,
-)
-from coupling.fracture.packing import (
-    DEFAULT_DENSITY_KG_M3,
-    DEFAULT_DIAMETER_M,
-    DEFAULT_PACKING_MATERIAL,
-    PACK_GROW_STEPS,
-    PACK_RELAX_STEPS,
-    PACK_STAGES,
-    PackedState,
-    check_packing_material,
-    load_packed_state,
-    pack_fracture,
-    packing_count,
-)
-from coupling.fracture.surfaces import (
-    read_stl,
-    rough_surface,
-    surface_triangles,
-    write_surface_stl,
-)
+from coupling.fracture import geometry, packing, surfaces
+from coupling.fracture.geometry import *
+from coupling.fracture.packing import *
+from coupling.fracture.surfaces import *
 
-__all__ = [
-    "DEFAULT_DENSITY_KG_M3",
-    "DEFAULT_DIAMETER_M",
-    "DEFAULT_PACKING_MATERIAL",
-    "PACK_GROW_STEPS",
-    "PACK_RELAX_STEPS",
-    "PACK_STAGES",
-    "FractureGeometry",
-    "PackedState",
-    "check_packing_material",
-    "default_fracture_geometry",
-    "fluid_volume_m3",
-    "lattice_frame",
-    "load_packed_state",
-    "pack_fracture",
-    "packing_count",
-    "read_stl",
-    "rough_surface",
-    "solid_mask",
-    "surface_triangles",
-    "wall_distances_m",
-    "write_surface_stl",
-]
+__all__ = list(geometry.__all__)
+__all__ += packing.__all__
+__all__ += surfaces.__all__
