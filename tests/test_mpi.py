@@ -128,10 +128,10 @@ def test_lattice_planes_measure_from_the_lattice_low_face():
 @pytest.mark.skipif(HAVE_MPI4PY, reason="mpi4py is installed: the missing-extra message "
                                         "cannot be seen here")
 def test_without_mpi4py_the_mpi_classes_name_the_extra():
-    from coupling.parallel import MpiLiggghts
+    from coupling.liggghts import Liggghts
     from lbm.parallel import MpiLattice
 
     with pytest.raises(ImportError, match="`mpi` extra"):
         MpiLattice(None, (4, 4, 4), 0.8)
     with pytest.raises(ImportError, match="`mpi` extra"):
-        MpiLiggghts(None)
+        Liggghts(comm=object())

@@ -11,7 +11,7 @@ Each is an MPI program: every rank runs it, rank 0 prints one JSON object.
     the exchange time per step and the step times.
 ``liggghts``
     The project's box deck (``liggghts_inputs/box.in``, ``processors 1 1 *``) with a
-    lattice of falling spheres, run over all ranks (:class:`coupling.parallel.MpiLiggghts`)
+    lattice of falling spheres, run over all ranks (:class:`coupling.liggghts.Liggghts` with the communicator)
     and, on rank 0, over ``MPI.COMM_SELF``: the largest position difference by atom id
     at each checkpoint, the sub-domain planes against :func:`coupling.parallel.z_planes`,
     and how many atoms changed rank.
@@ -119,31 +119,31 @@ def _dem_run(comm, log: str) -> dict:
     """Run the DEM case over ``comm``; positions by id at each checkpoint (on its rank 0)."""
     from mpi4py import MPI
 
-    from coupling.parallel import MpiLiggghts, z_planes
+    from coupling.liggghts import Liggghts
+    from coupling.parallel import z_planes
 
-    with MpiLiggghts(comm, log_path=log) as dem:
+    with Liggghts(comm=comm, log_path=log) as dem:
         dem.command("processors 1 1 *")
         dem.file(BOX_DECK, DEM_VARIABLES)
         for cmd in DEM_STREAMS:
             dem.command(cmd)
-        dem.command("run 0")
         planes = dem.z_planes
         box = dem.box
         expected = z_planes(box[2, 0], box[2, 1], comm.Get_size())
-        z = dem.owned("x")[:, 2]
+        z = dem.positions[:, 2]
         lo, hi = dem.sub_domain[2]
         inside = bool(np.all((z >= lo) & (z < hi)))
-        start_ids = set(dem.owned_ids().tolist())
-        frames = [dem.gather_by_id("x")]
+        start_ids = set(dem.sorted_ids.tolist())
+        frames = [dem.gather_by_id("x", root=0)]
         ghosts = []
         t0 = time.perf_counter()
         for _ in range(DEM_CHUNKS):
-            dem.run(DEM_CHUNK)
+            dem.run(DEM_CHUNK, walls="off")
             ghosts.append(dem.nghost)
-            frames.append(dem.gather_by_id("x"))
+            frames.append(dem.gather_by_id("x", root=0))
         run_s = time.perf_counter() - t0
-        omega = dem.gather_by_id("omega")
-        moved = len(start_ids - set(dem.owned_ids().tolist()))
+        omega = dem.gather_by_id("omega", root=0)
+        moved = len(start_ids - set(dem.sorted_ids.tolist()))
         all_inside = comm.allreduce(inside, op=MPI.LAND)
         moved = comm.allreduce(moved)
         ghosts_min = comm.allreduce(min(ghosts), op=MPI.MIN)

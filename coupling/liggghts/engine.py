@@ -3,6 +3,17 @@
 How it keeps the external impulse exact, the per-atom views valid and the wall forces
 sampled inside LIGGGHTS is explained in :mod:`coupling.liggghts`; the C calls go through
 :mod:`coupling.liggghts.library`.
+
+Over MPI (``Liggghts(comm=...)``, an ``mpi4py`` communicator) every rank of the
+communicator holds the instance and makes the same calls in the same order (each
+LIGGGHTS command is collective).  A deck with ``processors 1 1 *`` before its box splits
+the box along z into the sub-domains of :attr:`Liggghts.z_planes`; each rank owns the
+atoms whose centre lay in its sub-domain at the last re-neighbouring (``nlocal``, the
+first rows of every per-atom array), followed by ``nghost`` ghost copies of its
+neighbours' atoms within the cut-off.  The views, the ``*_by_id`` copies, :attr:`sorted_ids`
+and :meth:`Liggghts.set_external` then cover the **owned** atoms of the rank;
+:meth:`Liggghts.gather_by_id` collects an array of every atom by id.  A LIGGGHTS
+``ERROR`` on any rank calls ``MPI_Abort`` and ends every rank.
 """
 
 from __future__ import annotations
@@ -19,7 +30,7 @@ import numpy as np
 
 from coupling.deck_check import VariableValue, format_variables
 from coupling.liggghts import restart
-from coupling.liggghts.library import AtomArrays, Handle, Library
+from coupling.liggghts.library import AtomArrays, Handle, Library, comm_handle
 from lbm.arguments import choice, integer, real, vector3
 
 #: Fix ID of ``couple/lb/onetoone`` in the bundled decks.
@@ -51,6 +62,13 @@ def _num(x: float) -> str:
     return format(float(x), ".17g")
 
 
+def _mpi_max() -> object:
+    """``mpi4py.MPI.MAX`` (mpi4py is imported only by runs over MPI)."""
+    from coupling.liggghts.library import import_mpi
+
+    return import_mpi().MAX
+
+
 def _step_count(name: str, value: object) -> int:
     """``value`` as a step count for one ``run``, 1 .. 2**31 - 1."""
     n = integer(name, value)
@@ -64,6 +82,52 @@ def _atom_view(array: str, doc: str) -> property:
     def view(self: Liggghts) -> np.ndarray:
         return self._get(array)
     return property(view, doc=doc)
+
+
+def gather_rows_by_id(comm: object, ids: np.ndarray, rows: np.ndarray,
+                      root: int | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+    """Rows held by the ranks of ``comm``, collected and sorted by id (collective).
+
+    Parameters
+    ----------
+    comm : ``mpi4py.MPI.Comm``.
+    ids : (m,) int ids of this rank's rows (distinct over all ranks).
+    rows : (m, ...) float64, this rank's rows.
+    root : the rank that receives them, or None for every rank.
+
+    Returns
+    -------
+    ``(ids, rows)`` of every rank, sorted by id, on ``root`` (every rank when None);
+    None on the other ranks.
+
+    Raises
+    ------
+    RuntimeError
+        An id held by two ranks.
+    """
+    ids = np.ascontiguousarray(ids, dtype=np.int64)
+    rows = np.ascontiguousarray(rows, dtype=np.float64)
+    width = int(np.prod(rows.shape[1:], dtype=np.int64))
+    counts = comm.allgather(int(ids.size))
+    total = sum(counts)
+    every = root is None
+    if not every and comm.Get_rank() != root:
+        comm.Gatherv(ids, None, root=root)
+        comm.Gatherv(rows.reshape(-1), None, root=root)
+        return None
+    all_ids = np.empty(total, dtype=np.int64)
+    all_rows = np.empty(total * width, dtype=np.float64)
+    if every:
+        comm.Allgatherv(ids, (all_ids, counts))
+        comm.Allgatherv(rows.reshape(-1), (all_rows, [c * width for c in counts]))
+    else:
+        comm.Gatherv(ids, (all_ids, counts), root=root)
+        comm.Gatherv(rows.reshape(-1), (all_rows, [c * width for c in counts]), root=root)
+    order = np.argsort(all_ids, kind="stable")
+    all_ids = all_ids[order]
+    if total > 1 and np.any(all_ids[1:] == all_ids[:-1]):
+        raise RuntimeError("an atom id is owned by two ranks")
+    return all_ids, all_rows.reshape((total,) + rows.shape[1:])[order]
 
 
 def _atoms_by_id(array: str, doc: str) -> Callable[[Liggghts], np.ndarray]:
@@ -86,6 +150,11 @@ class Liggghts:
         Path of ``libliggghts.so.3`` (default: ``$EMLBDEM_LIGGGHTS_LIB`` or Debian's).
     coupling_fix : str
         ID of the deck's ``fix couple/lb/onetoone`` used by :meth:`set_external`.
+    comm : ``mpi4py.MPI.Comm``, optional
+        Run LIGGGHTS over the ranks of this communicator (see the module docstring;
+        every rank constructs the instance).  Each rank then writes its own log: a
+        ``{rank}`` in ``log_path`` is replaced by the rank, else ``.<rank>`` is
+        appended when ``comm`` has more than one rank.  Default: one process, no MPI.
 
     Examples
     --------
@@ -99,15 +168,28 @@ class Liggghts:
 
     def __init__(self, *, log_path: str | os.PathLike | None = None,
                  library: str | os.PathLike | None = None,
-                 coupling_fix: str = COUPLING_FIX_ID) -> None:
+                 coupling_fix: str = COUPLING_FIX_ID, comm: object = None) -> None:
         if not isinstance(coupling_fix, str) or not _ID_RE.match(coupling_fix):
             raise ValueError(f"coupling_fix must be a LIGGGHTS ID, got {coupling_fix!r}")
         self._lib = Library(library)
+        self.comm = comm
+        if comm is None:
+            self.rank, self.size = 0, 1
+        else:
+            comm_handle(comm)  # TypeError before anything opens
+            self.rank, self.size = int(comm.Get_rank()), int(comm.Get_size())
         self._owns_log = log_path is None
         if log_path is None:
-            fd, name = tempfile.mkstemp(prefix="emlbdem-liggghts-", suffix=".log")
+            prefix = "emlbdem-liggghts-" if comm is None else f"emlbdem-liggghts-{self.rank}-"
+            fd, name = tempfile.mkstemp(prefix=prefix, suffix=".log")
             os.close(fd)
             log_path = name
+        elif comm is not None:
+            text = os.fspath(log_path)
+            if "{rank}" in text:
+                log_path = text.replace("{rank}", str(self.rank))
+            elif self.size > 1:
+                log_path = f"{text}.{self.rank}"
         self.log_path = Path(log_path).resolve()
         self.coupling_fix = coupling_fix
         handle = self._open_quietly([b"emlbdem", b"-screen", b"/dev/null", b"-log",
@@ -146,7 +228,7 @@ class Liggghts:
             with open(side, "wb") as tmp:
                 os.dup2(tmp.fileno(), 2)
                 try:
-                    handle = self._lib.open(args)
+                    handle = self._lib.open(args, self.comm)
                 finally:
                     os.dup2(saved, 2)
         finally:
@@ -176,7 +258,8 @@ class Liggghts:
         self._h = None
         self._atoms.clear()
         if self._trace_path is not None:
-            self._trace_path.unlink(missing_ok=True)
+            if self.rank == 0:
+                self._trace_path.unlink(missing_ok=True)
             self._trace_path = None
         if self._owns_log:
             try:
@@ -321,6 +404,50 @@ class Liggghts:
         """Simulation box ``[[xlo, xhi], [ylo, yhi], [zlo, zhi]]``, m; shape (3, 2)."""
         return np.array([[self._global(f"box{a}{s}") for s in ("lo", "hi")] for a in "xyz"])
 
+    @property
+    def nlocal(self) -> int:
+        """Number of atoms this rank owns (all of them without a communicator)."""
+        return int(self._global("nlocal"))
+
+    @property
+    def nghost(self) -> int:
+        """Number of ghost atoms this rank holds (copies of atoms within the cut-off)."""
+        return int(self._global("nghost"))
+
+    @property
+    def proc_grid(self) -> tuple[int, int, int]:
+        """LIGGGHTS' processor grid ``(procx, procy, procz)`` (after the box exists)."""
+        return tuple(int(self._global(f"proc{a}")) for a in "xyz")  # type: ignore[return-value]
+
+    @property
+    def sub_domain(self) -> np.ndarray:
+        """This rank's sub-domain ``[[xlo, xhi], [ylo, yhi], [zlo, zhi]]``, m; shape (3, 2)."""
+        return np.array([[self._global(f"sub{a}{s}") for s in ("lo", "hi")] for a in "xyz"])
+
+    @property
+    def z_planes(self) -> np.ndarray:
+        """Every rank's ``subzlo`` in rank order, then the last ``subzhi``, m (collective).
+
+        For a ``1 x 1 x size`` grid in which rank ``r`` holds the ``r``-th sub-domain
+        from the bottom (LIGGGHTS' default mapping): slab ``r`` of
+        :class:`lbm.parallel.MpiLattice` is then the fluid of rank ``r``'s sub-domain.
+
+        Raises
+        ------
+        RuntimeError
+            The grid is not ``1 x 1 x size``, or the ranks are not stacked in order.
+        """
+        grid = self.proc_grid
+        if grid != (1, 1, self.size):
+            raise RuntimeError(f"the processor grid is {grid}, not (1, 1, {self.size}): use "
+                               "`processors 1 1 *` before the box is created")
+        mine = (int(self._global("mylocz")),) + tuple(float(v) for v in self.sub_domain[2])
+        rows = [mine] if self.comm is None else self.comm.allgather(mine)
+        if [r[0] for r in rows] != list(range(self.size)):
+            raise RuntimeError(f"rank r does not hold the r-th z sub-domain: mylocz by rank "
+                               f"{[r[0] for r in rows]}")
+        return np.array([r[1] for r in rows] + [rows[-1][2]])
+
     # ------------------------------------------------------------------ per-atom views
     def _refresh(self) -> None:
         """Re-validate the per-atom views (:meth:`AtomArrays.refresh`)."""
@@ -349,9 +476,74 @@ class Liggghts:
 
     @property
     def sorted_ids(self) -> np.ndarray:
-        """Atom ids in increasing order, shape (nlocal,): the row labels of ``*_by_id``."""
+        """Atom ids in increasing order, shape (nlocal,): the row labels of ``*_by_id``
+        (over MPI: of this rank's owned atoms)."""
         self._refresh()
         return self._atoms.sorted_ids
+
+    def gather_by_id(self, name: str, root: int | None = None) -> np.ndarray | None:
+        """A copy of the per-atom array ``name`` for every atom, rows in id order.
+
+        Parameters
+        ----------
+        name : a per-atom array (``x``, ``v``, ``f``, ``omega``, ``torque``, ``radius``,
+            ``rmass``, ``density``, ``dragforce``, ``hdtorque``).
+        root : over MPI, the rank that receives the array (None: every rank).
+
+        Returns
+        -------
+        Shape (natoms, 3) or (natoms,), float64; None on the ranks other than ``root``.
+        Without a communicator the same as the ``*_by_id`` copy (all atoms are owned).
+        Collective over MPI.
+
+        Raises
+        ------
+        ValueError
+            An unknown array name.
+        """
+        self._refresh()
+        views = self._atoms.views
+        if name not in views or name in ("id", "type") or name.startswith("wall:"):
+            known = sorted(k for k in views if k not in ("id", "type")
+                           and not k.startswith("wall:"))
+            raise ValueError(f"name must be one of {known}, got {name!r}")
+        local = views[name][self._atoms.order]
+        if self.comm is None:
+            return np.array(local, dtype=np.float64)
+        out = gather_rows_by_id(self.comm, self._atoms.sorted_ids, local, root)
+        return None if out is None else out[1]
+
+    def scatter_by_id(self, name: str, values: np.ndarray) -> None:
+        """Write rows of every atom (id order, as :meth:`gather_by_id` returns them)
+        into the per-atom array ``name`` of the atoms this rank owns (collective over
+        MPI: the global ids are gathered).
+
+        Raises
+        ------
+        ValueError
+            ``values`` not of the array's shape for ``natoms`` atoms.
+        """
+        self._refresh()
+        view = self._atoms.views[name]
+        values = np.asarray(values, dtype=np.float64)
+        if values.shape != (self.natoms,) + view.shape[1:]:
+            raise ValueError(f"values must have shape {(self.natoms,) + view.shape[1:]} "
+                             f"(every atom), got {values.shape}")
+        if self.comm is None:
+            view[self._atoms.order] = values
+            return
+        mine = self._atoms.sorted_ids
+        out = gather_rows_by_id(self.comm, mine, np.zeros((mine.size, 0)))
+        all_ids = out[0] if out is not None else mine
+        view[self._atoms.order] = values[np.searchsorted(all_ids, mine)]
+
+    def _max_id(self) -> int:
+        """The largest atom id (over every rank; 0 without atoms)."""
+        ids = self.sorted_ids
+        mine = int(ids[-1]) if ids.size else 0
+        if self.comm is None:
+            return mine
+        return int(self.comm.allreduce(mine, op=_mpi_max()))
 
     def index_of_id(self, atom_ids: int | Sequence[int] | np.ndarray) -> np.ndarray:
         """Local indices of the given atom ids.
@@ -373,8 +565,18 @@ class Liggghts:
         return order[pos_c]
 
     def set_velocity(self, atom_id: int, velocity_m_s: Sequence[float]) -> None:
-        """Set the velocity of one atom (written in place; no setup needed)."""
+        """Set the velocity of one atom (written in place; no setup needed).
+
+        Over MPI every rank calls it and the rank that owns the atom writes it.
+        """
         v = vector3("velocity_m_s", velocity_m_s)
+        if self.comm is not None:
+            self._refresh()
+            ids = self._atoms.sorted_ids
+            at = int(np.searchsorted(ids, int(atom_id)))
+            if at < ids.size and ids[at] == int(atom_id):
+                self._get("v")[self._atoms.order[at]] = v
+            return
         self._get("v")[self.index_of_id(atom_id)[0]] = v
 
     # ------------------------------------------------------------------ particles
@@ -417,7 +619,7 @@ class Liggghts:
         if self.natoms != before + 1:
             raise RuntimeError(f"create_atoms did not insert the sphere at {c.tolist()} "
                                f"(log: {self.log_path})")
-        new_id = int(self.sorted_ids[-1])
+        new_id = self._max_id()
         self._send(f"set atom {new_id} diameter {_num(d)} density {_num(rho)}")
         return new_id
 
@@ -447,9 +649,10 @@ class Liggghts:
 
         Parameters
         ----------
-        force_n : ndarray, shape (natoms, 3)
-            Force on each atom, N; row k belongs to the atom ``sorted_ids[k]``.
-        torque_nm : ndarray, shape (natoms, 3)
+        force_n : ndarray, shape (nlocal, 3)
+            Force on each atom, N; row k belongs to the atom ``sorted_ids[k]`` (over MPI,
+            the atoms this rank owns).
+        torque_nm : ndarray, shape (nlocal, 3)
             Torque on each atom, N m, same row order.
 
         The values are held until the next call; the impulse over a run of N steps is
@@ -466,7 +669,8 @@ class Liggghts:
         torque = np.asarray(torque_nm, dtype=float)
         for name, arr in (("force_n", force), ("torque_nm", torque)):
             if arr.shape != (n, 3):
-                raise ValueError(f"{name} must have shape (natoms, 3) = ({n}, 3), "
+                rows = "natoms" if self.comm is None else "nlocal"
+                raise ValueError(f"{name} must have shape ({rows}, 3) = ({n}, 3), "
                                  f"got {arr.shape}")
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"{name} must be finite")
@@ -606,10 +810,14 @@ class Liggghts:
             self._start_trace()
         t0 = self.ntimestep
         self._advance(nsteps)
-        with open(self._trace_path, "rb") as fh:
-            fh.seek(self._trace_offset)
-            text = fh.read()
-            self._trace_offset = fh.tell()
+        text = b""
+        if self.rank == 0:  # LIGGGHTS' fix print writes on its first rank only
+            with open(self._trace_path, "rb") as fh:
+                fh.seek(self._trace_offset)
+                text = fh.read()
+        if self.comm is not None:
+            text = self.comm.bcast(text, root=0)
+        self._trace_offset += len(text)
         rows = np.array(text.split(), dtype=float).reshape(-1, 1 + len(self._wall_values))
         steps = t0 + 1 + np.arange(nsteps)
         if rows.shape[0] != nsteps or not np.array_equal(rows[:, 0], steps):
@@ -622,11 +830,16 @@ class Liggghts:
 
     def _start_trace(self) -> None:
         """Create the per-step ``fix print`` of the wall values into a temporary file."""
-        fd, name = tempfile.mkstemp(prefix="emlbdem-walltrace-", suffix=".txt")
-        os.close(fd)
+        name = ""
+        if self.rank == 0:
+            fd, name = tempfile.mkstemp(prefix="emlbdem-walltrace-", suffix=".txt")
+            os.close(fd)
+        if self.comm is not None:  # one file, named alike in every rank's command
+            name = self.comm.bcast(name, root=0)
         path = Path(name)
         if not _PATH_RE.match(str(path)):
-            path.unlink()
+            if self.rank == 0:
+                path.unlink()
             raise ValueError(f"the temporary directory gives a trace path LIGGGHTS "
                              f"cannot take unquoted: {path} (allowed: {_PATH_RE.pattern})")
         fields = " ".join(f"$({v})" for v in ["step", *self._wall_values])
@@ -637,7 +850,7 @@ class Liggghts:
 
     def _stop_trace(self) -> None:
         self._send(f"unfix {_WALL_TRACE_ID}")
-        if self._trace_path is not None:
+        if self._trace_path is not None and self.rank == 0:
             self._trace_path.unlink(missing_ok=True)
         self._trace_path = None
         self._trace_offset = 0
@@ -748,6 +961,9 @@ class Liggghts:
         for i, name in enumerate(self._planes):
             # force_<id> is the force ON the particles FROM the wall: reverse it.
             out[i] = -self._atoms.views["wall:" + name].sum(axis=0) if n else 0.0
+        if self.comm is not None and self._planes:  # each rank holds its own atoms' share
+            planes = np.ascontiguousarray(out[:len(self._planes)])
+            out[:len(self._planes)] = self.comm.allreduce(planes)
         h = self._handle()
         for j, name in enumerate(self._meshes):
             vec = self._lib.fix_vector(h, name, 3)

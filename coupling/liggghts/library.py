@@ -7,6 +7,19 @@ declares the ``argtypes``/``restype`` of every C function it calls once
 ``float``, a fix's global vector as a NumPy array.  :class:`AtomArrays` wraps the per-atom
 arrays as NumPy views and re-validates them (the nmax/nlocal pitfall of
 :mod:`coupling.liggghts`).
+
+Over MPI, :meth:`Library.open` takes an ``mpi4py`` communicator and calls
+``lammps_open(argc, argv, MPI_Comm, void**)`` with its C handle (as the LAMMPS Python
+module does), and :func:`import_mpi` makes ``mpi4py`` bind to the MPI library that
+LIGGGHTS links.  Measured facts (Debian 12, Open MPI 4.1.4):
+
+* Debian's ``libliggghts.so.3`` links Open MPI's ``libmpi.so.40``; the program must be
+  launched by Open MPI's ``mpirun`` (``/usr/bin/mpirun.openmpi``).  A from-source
+  mpi4py build is no way round a foreign MPI where the interpreter's library folder
+  holds PyPI's MPICH (``libmpi.so``): the build links that one even with ``MPICC`` set
+  to Open MPI's.
+* Open MPI's ``MPI_Comm`` is a pointer, MPICH's an ``int``: :func:`comm_handle` reads
+  the C handle with the size mpi4py reports.
 """
 
 from __future__ import annotations
@@ -41,11 +54,15 @@ _SIGNATURES: dict[str, tuple[list[type], type | None]] = {
     "lammps_extract_fix": ([_VP, _CP, _CI, _CI, _CI, _CI], _VP),
     "lammps_get_natoms": ([_VP], _CI),
 }
-#: C type of each global read with ``lammps_extract_global``.
+#: C type of each global read with ``lammps_extract_global``: counts, the box, and over
+#: MPI the ghost count, the processor grid, this rank's place in it and its sub-domain.
 _GLOBALS: dict[str, type] = {
-    "nlocal": ctypes.c_int, "ntypes": ctypes.c_int, "ntimestep": ctypes.c_int64,
-    "atime": ctypes.c_double, "dt": ctypes.c_double,
+    "nlocal": ctypes.c_int, "nghost": ctypes.c_int, "ntypes": ctypes.c_int,
+    "ntimestep": ctypes.c_int64, "atime": ctypes.c_double, "dt": ctypes.c_double,
     **{f"box{axis}{side}": ctypes.c_double for axis in "xyz" for side in ("lo", "hi")},
+    **{f"sub{axis}{side}": ctypes.c_double for axis in "xyz" for side in ("lo", "hi")},
+    **{f"proc{axis}": ctypes.c_int for axis in "xyz"},
+    **{f"myloc{axis}": ctypes.c_int for axis in "xyz"},
 }
 #: ``lammps_extract_fix`` (style, type) of a fix's per-atom array and of its global vector.
 _FIX_PER_ATOM_ARRAY = (1, 2)
@@ -141,6 +158,61 @@ def call_on_exit(function: Callable[[int], None]) -> None:
         raise OSError("on_exit failed to register the exit callback")
 
 
+def import_mpi(library: str | os.PathLike | None = None):
+    """``mpi4py.MPI``, bound to the MPI library that LIGGGHTS links.
+
+    Loads ``libliggghts.so.3`` (with ``RTLD_GLOBAL``, so its ``libmpi`` is in the
+    process) before the first ``from mpi4py import MPI``: the binary mpi4py wheels
+    (>= 4.1) bind to an MPI already loaded in the process, so they pick LIGGGHTS' Open
+    MPI even where another MPI (e.g. PyPI's ``mpich``, which the test extra's ``lammps``
+    needs) sits in the interpreter's library folder.  Call it before any other import
+    of ``mpi4py.MPI``.
+
+    Raises
+    ------
+    ImportError
+        mpi4py is not installed (the ``mpi`` extra).
+    RuntimeError
+        mpi4py was bound to another MPI than LIGGGHTS' (imported before this call).
+    """
+    lib = _load(find_library(library))
+    try:
+        from mpi4py import MPI
+    except ImportError as exc:  # the optional extra
+        raise ImportError("running over MPI needs mpi4py (the `mpi` extra: pip install "
+                          "'.[mpi]', see docs/mpi-design.md)") from exc
+    version = MPI.Get_library_version().strip().splitlines()[0]
+    # a data symbol of Open MPI's libmpi, found through LIGGGHTS' dependencies
+    liggghts_open_mpi = hasattr(lib, "ompi_mpi_comm_world")
+    if liggghts_open_mpi and not version.startswith("Open MPI"):
+        raise RuntimeError(f"LIGGGHTS links Open MPI but mpi4py uses {version!r}: call "
+                           "coupling.parallel.import_mpi() before any `from mpi4py import "
+                           "MPI`, or set MPI4PY_MPIABI=openmpi, and launch with Open MPI's "
+                           "mpirun (/usr/bin/mpirun.openmpi)")
+    return MPI
+
+
+def comm_ctype() -> type:
+    """The ctypes type of the C ``MPI_Comm`` of the MPI that mpi4py was built against."""
+    MPI = import_mpi()
+    return ctypes.c_int if MPI._sizeof(MPI.Comm) == ctypes.sizeof(ctypes.c_int) \
+        else ctypes.c_void_p
+
+
+def comm_handle(comm: object) -> ctypes._SimpleCData:
+    """The C ``MPI_Comm`` handle of the mpi4py communicator ``comm``, as a ctypes value.
+
+    Raises
+    ------
+    TypeError
+        ``comm`` is not an ``mpi4py.MPI.Comm``.
+    """
+    MPI = import_mpi()
+    if not isinstance(comm, MPI.Comm):
+        raise TypeError(f"comm must be an mpi4py.MPI.Comm; got {type(comm).__name__}")
+    return comm_ctype().from_address(MPI._addressof(comm))
+
+
 def skip_exit_handlers() -> None:
     """End the process with ``_exit(status)`` as soon as the C library's ``exit`` runs.
 
@@ -167,11 +239,20 @@ class Library:
     def __init__(self, path: str | os.PathLike | None = None) -> None:
         self._lib = _load(find_library(path))
 
-    def open(self, args: Sequence[bytes]) -> Handle | None:
-        """``lammps_open_no_mpi`` with command-line ``args`` (``args[0]`` is ignored)."""
+    def open(self, args: Sequence[bytes], comm: object = None) -> Handle | None:
+        """Open an instance with command-line ``args`` (``args[0]`` is ignored):
+        ``lammps_open_no_mpi``, or ``lammps_open`` over the mpi4py communicator ``comm``
+        (collective: every rank of ``comm`` calls it)."""
         argv = (ctypes.c_char_p * len(args))(*args)
         handle = ctypes.c_void_p()
-        self._lib.lammps_open_no_mpi(len(args), argv, ctypes.byref(handle))
+        if comm is None:
+            self._lib.lammps_open_no_mpi(len(args), argv, ctypes.byref(handle))
+        else:
+            c_comm = comm_handle(comm)
+            self._lib.lammps_open.argtypes = [_CI, ctypes.POINTER(_CP), type(c_comm),
+                                              ctypes.POINTER(_VP)]
+            self._lib.lammps_open.restype = None
+            self._lib.lammps_open(len(args), argv, c_comm, ctypes.byref(handle))
         return handle if handle.value else None
 
     def close(self, handle: Handle) -> None:

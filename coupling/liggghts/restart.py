@@ -28,6 +28,10 @@ spheres piled on the floor of ``box.in``, restart after chunk 20 of 50 steps: eq
 chunk 22, then 1.4e-8 of a diameter at chunk 23 and 1.8e-4 at chunk 39).  Without
 contacts the rebuild changes nothing, except that in a periodic box it moves a particle
 that has crossed the seam back into the box earlier (round-off in its position).
+
+Over MPI (:class:`~coupling.liggghts.Liggghts` with a communicator) ``write_restart`` is
+collective and LIGGGHTS' first rank writes the one file; the force state is gathered by
+id (every rank gets every atom's rows) and written back into the atoms each rank owns.
 """
 
 from __future__ import annotations
@@ -73,41 +77,47 @@ def write_restart(dem: Liggghts, path: str | os.PathLike[str]) -> dict[str, np.n
     Returns
     -------
     dict
-        :data:`FORCE_STATE` arrays, shape (natoms, 3), rows in atom-id order, and the
+        :data:`FORCE_STATE` arrays, shape (natoms, 3), rows in atom-id order (every atom,
+        on every rank over MPI), and the
         :data:`SAMPLING_STATE` numbers (0-d int arrays): what :func:`resume_forces` needs
         besides the file.
     """
     from coupling.lifecycle import fsync_file
 
     target = Path(path).resolve()
-    dem._refresh()
-    views, order = dem._atoms.views, dem._atoms.order
-    state = {name: views[name][order].copy() for name in FORCE_STATE}
+    state = {name: dem.gather_by_id(name) for name in FORCE_STATE}
     state["wall_mean_period"] = np.array(dem._mean_period)
     state["wall_trace"] = np.array(int(dem._trace_path is not None))
+    first = dem.rank == 0  # the rank LIGGGHTS writes the file on
     tmp_dir = None
     written = target
     if not _safe_path(target):  # LIGGGHTS takes the path as one unquoted word
-        tmp_dir = Path(tempfile.mkdtemp(prefix="emlbdem-restart-"))
+        name = tempfile.mkdtemp(prefix="emlbdem-restart-") if first else ""
+        tmp_dir = Path(name if dem.comm is None else dem.comm.bcast(name, root=0))
         written = tmp_dir / "liggghts.restart"
     try:
         dem._send(f"write_restart {written}")
-        if not written.is_file():
-            raise RuntimeError(f"LIGGGHTS wrote no restart file {written} "
-                               f"(log: {dem.log_path})")
-        if tmp_dir is not None:
-            shutil.copyfile(written, target)
-        fsync_file(target)
+        problem = None
+        if first:
+            if not written.is_file():
+                problem = f"LIGGGHTS wrote no restart file {written} (log: {dem.log_path})"
+            else:
+                if tmp_dir is not None:
+                    shutil.copyfile(written, target)
+                fsync_file(target)
+        if dem.comm is not None:
+            problem = dem.comm.bcast(problem, root=0)
+        if problem is not None:
+            raise RuntimeError(problem)
     finally:
-        if tmp_dir is not None:
+        if tmp_dir is not None and first:
             shutil.rmtree(tmp_dir, ignore_errors=True)
     dem._setup()
     if dem.natoms != state["f"].shape[0]:
         raise RuntimeError(f"LIGGGHTS holds {dem.natoms} atoms after write_restart, "
                            f"{state['f'].shape[0]} before (log: {dem.log_path})")
-    views, order = dem._atoms.views, dem._atoms.order
-    views["f"][order] = state["f"]
-    views["torque"][order] = state["torque"]
+    dem.scatter_by_id("f", state["f"])
+    dem.scatter_by_id("torque", state["torque"])
     return state
 
 
@@ -152,6 +162,5 @@ def resume_forces(dem: Liggghts, state: dict[str, np.ndarray]) -> None:
     if trace and dem._trace_path is None:
         dem._start_trace()
     dem._setup()
-    views, order = dem._atoms.views, dem._atoms.order
     for name in FORCE_STATE:
-        views[name][order] = state[name]
+        dem.scatter_by_id(name, state[name])
