@@ -236,15 +236,14 @@ class CoupledSimulation:
         self._remember_good()
 
     def _build_dem(self) -> None:
-        from coupling.liggghts import BOX_WALLS, Liggghts
+        from coupling.liggghts import BOX_WALLS
         from liggghts_inputs import deck_path
 
         s = self.scene
         p = self.particles
         mat = s.materials[p.material]
         wall = s.materials[s.domain.wall_material]
-        self.out_dir.mkdir(parents=True, exist_ok=True)
-        dem = Liggghts(log_path=self.out_dir / "liggghts.log")
+        dem = self._open_dem()
         skin = self._neighbor_skin_m()
         variables = {
             "youngs_modulus_pa": mat.youngs_modulus_pa, "poisson_ratio": mat.poisson_ratio,
@@ -277,6 +276,14 @@ class CoupledSimulation:
             if np.any(p.velocities_m_s[i]):
                 dem.set_velocity(i + 1, p.velocities_m_s[i])
         self.dem = dem
+
+    def _open_dem(self) -> Any:
+        """The LIGGGHTS instance, its log in the run folder (one process; over MPI ranks
+        :class:`coupling.mpi_run.MpiCoupledSimulation` opens it over the communicator)."""
+        from coupling.liggghts import Liggghts
+
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        return Liggghts(log_path=self.out_dir / "liggghts.log")
 
     def _loaded_speed_estimate(self) -> float:
         """:func:`coupling.scene.particle_speed_estimate` [m/s] of the particles actually

@@ -193,7 +193,14 @@ def main(args: argparse.Namespace) -> int:
         print(f"emlbdem run: invalid scene {name}:\n{exc}", file=sys.stderr)
         return 2
     out = Path(args.out)
-    problem = prepare_out(out, resume=args.resume, overwrite=args.overwrite)
+    from coupling import mpi_run
+
+    if args.resume and mpi_run.launched_ranks() > 1:
+        return _fail("--resume: a run over MPI ranks cannot resume a checkpoint")
+    # over MPI ranks rank 0 prepares the folder and every rank ends on its problem
+    problem = (prepare_out(out, resume=args.resume, overwrite=args.overwrite)
+               if mpi_run.is_root() else None)
+    problem = mpi_run.agree(problem)
     if problem is not None:
         return _fail(problem)
     from coupling import checkpointing
@@ -215,13 +222,14 @@ def main(args: argparse.Namespace) -> int:
 def _run(args: argparse.Namespace, scene: object, text: str, base: Path | None,
          out: Path) -> int:
     from coupling.checkpointing import ResumeError
-    from coupling.driver import CoupledSimulation, RunInterrupted, SimulationError
+    from coupling.driver import RunInterrupted, SimulationError
     from coupling.lifecycle import Interrupted, signals_raise
+    from coupling.mpi_run import is_root, simulation_class
 
     try:
         with signals_raise():
             try:
-                sim = CoupledSimulation(scene, out, scene_toml=text, base_dir=base,
+                sim = simulation_class()(scene, out, scene_toml=text, base_dir=base,
                                         progress=not args.no_progress)
             except ValueError as exc:
                 return _fail(str(exc))
@@ -243,6 +251,8 @@ def _run(args: argparse.Namespace, scene: object, text: str, base: Path | None,
     except SimulationError as exc:
         print(f"emlbdem run: {exc}", file=sys.stderr)
         return 3
+    if not is_root():  # over MPI ranks rank 0 reports
+        return 0
     print(summary.format())
     if not args.no_plot and scene.has_particles:
         from coupling.plots import plot_particle_response

@@ -41,7 +41,11 @@ A rank at a non-periodic global end has ``MPI.PROC_NULL`` there (no message).
 
 :class:`LatticeSlab` holds one slab and its buffers and knows nothing of MPI (so the
 exchange can be driven in one process, as the tests do); :class:`MpiLattice` adds the
-communicator.  ``mpi4py`` is imported only by :class:`MpiLattice`; where LIGGGHTS shares
+communicator, and offers the part of :class:`lbm.solver.LBMSolver`'s interface that a
+coupled driver uses (``f``/``f_next``/``swap`` of the extended slab with the exchange in
+``swap``, the health check reduced over the ranks, fields gathered on one rank; the IMB
+on a slab is :class:`lbm.parallel_imb.SlabIMB`).  ``mpi4py`` is imported only by
+:class:`MpiLattice`; where LIGGGHTS shares
 the process, import it first through ``coupling.parallel.import_mpi`` so that both use
 the same MPI library.
 """
@@ -349,6 +353,9 @@ class MpiLattice:
     lower, upper : the neighbour ranks (``MPI.PROC_NULL`` at a non-periodic end).
     exchange_s : wall time spent in :meth:`exchange` so far, s.
     exchanges : number of exchanges so far.
+    shape : (nz, ny, nx) of the **global** lattice; ``tau``, ``periodic``, ``dtype``,
+        ``body_force``, ``mach_limit``: as :class:`lbm.solver.LBMSolver` (``periodic``
+        the global flags).
     """
 
     def __init__(self, comm: object, shape: Sequence[int], tau: float, *,
@@ -378,6 +385,98 @@ class MpiLattice:
         self.upper = MPI.PROC_NULL if upper is None else upper
         self.exchange_s = 0.0
         self.exchanges = 0
+        self.shape = self.slab.global_shape
+        solver = self.slab.solver
+        self.tau, self.dtype, self.mach_limit = solver.tau, solver.dtype, solver.mach_limit
+        self.periodic = self.slab.periodic
+        self.exchange()  # the ghost planes of the rest state the solver starts in
+
+    @property
+    def body_force(self) -> np.ndarray:
+        """G (lattice units, x, y, z), as :attr:`lbm.solver.LBMSolver.body_force`."""
+        return self.slab.solver.body_force
+
+    @property
+    def root(self) -> bool:
+        """Whether this is rank 0 (the rank :meth:`density` and :meth:`velocity` fill)."""
+        return self.comm.Get_rank() == 0
+
+    # -- the LBMSolver interface of a coupled driver ----------------------------------
+    @property
+    def f(self) -> np.ndarray:
+        """Post-collision populations of the extended slab, (15, n_own + 2, ny, nx)."""
+        return self.slab.solver.f
+
+    @f.setter
+    def f(self, value: np.ndarray) -> None:
+        self.slab.solver.f = value
+
+    @property
+    def f_next(self) -> np.ndarray:
+        """The buffer the next step of the extended slab writes into."""
+        return self.slab.solver.f_next
+
+    @f_next.setter
+    def f_next(self, value: np.ndarray) -> None:
+        self.slab.solver.f_next = value
+
+    def swap(self) -> None:
+        """:meth:`lbm.solver.LBMSolver.swap` of the extended slab, then :meth:`exchange`
+        (collective): after a step kernel the caller ran on :attr:`f` / :attr:`f_next`
+        (e.g. the IMB step of :class:`lbm.parallel_imb.SlabIMB`)."""
+        self.slab.solver.swap()
+        self.exchange()
+
+    def populations(self) -> np.ndarray:
+        """A copy of this rank's own post-collision populations (15, n_own, ny, nx)."""
+        return self.slab.populations()
+
+    def get_state(self) -> tuple[int, np.ndarray]:
+        """``(time_step, own populations)`` of this rank (its share of a checkpoint)."""
+        return self.time_step, self.populations()
+
+    def set_state(self, state: tuple[int, np.ndarray]) -> None:
+        """Restore this rank's :meth:`get_state`, then :meth:`exchange` (collective)."""
+        step, f = state
+        f = np.asarray(f)
+        s = self.slab
+        want = (Q, s.n_own) + s.global_shape[1:]
+        if f.shape != want:
+            raise ValueError(f"state populations must have this rank's own shape {want}; "
+                             f"got {f.shape}")
+        s.solver.f[:, s.own] = f
+        s.solver.time_step = int(step)
+        self.exchange()
+
+    def gather_planes(self, own: np.ndarray, root: int = 0) -> np.ndarray:
+        """The global (..., nz, ny, nx) field of every rank's ``own`` (..., n_own, ny, nx)
+        on ``root``; an empty array (0,) on the others (collective)."""
+        mine = np.ascontiguousarray(own)
+        lead = mine.shape[:-3]
+        nz, ny, nx = self.shape
+        counts = [int(np.prod(lead, dtype=np.int64)) * (k1 - k0) * ny * nx
+                  for k0, k1 in self.bounds]
+        if self.comm.Get_rank() != root:
+            self.comm.Gatherv(mine.reshape(-1), None, root=root)
+            return np.zeros(0, dtype=mine.dtype)
+        flat = np.empty(sum(counts), dtype=mine.dtype)
+        self.comm.Gatherv(mine.reshape(-1), (flat, counts), root=root)
+        out = np.empty(lead + (nz, ny, nx), dtype=mine.dtype)
+        start = 0
+        for (k0, k1), c in zip(self.bounds, counts, strict=True):
+            out[..., k0:k1, :, :] = flat[start:start + c].reshape(lead + (k1 - k0, ny, nx))
+            start += c
+        return out
+
+    def density(self, root: int = 0) -> np.ndarray:
+        """Density rho[z, y, x] of the global lattice on ``root`` (Eq. 2, lattice units; 0
+        at solid nodes), an empty array on the other ranks (collective)."""
+        return self.gather_planes(self.slab.solver.density()[self.slab.own], root)
+
+    def velocity(self, root: int = 0) -> np.ndarray:
+        """Velocity u[3, z, y, x] of the global lattice on ``root`` (Eq. 3, lattice units),
+        an empty array on the other ranks (collective)."""
+        return self.gather_planes(self.slab.solver.velocity()[:, self.slab.own], root)
 
     @property
     def solver(self) -> LBMSolver:
@@ -427,21 +526,8 @@ class MpiLattice:
 
     def gather(self, root: int = 0) -> np.ndarray | None:
         """The global post-collision populations (15, nz, ny, nx) on ``root``, else None."""
-        s = self.slab
-        nz, ny, nx = s.global_shape
-        mine = s.populations()
-        counts = [Q * (k1 - k0) * ny * nx for k0, k1 in self.bounds]
-        if self.comm.Get_rank() != root:
-            self.comm.Gatherv(mine, None, root=root)
-            return None
-        flat = np.empty(sum(counts), dtype=mine.dtype)
-        self.comm.Gatherv(mine, (flat, counts), root=root)
-        out = np.empty((Q, nz, ny, nx), dtype=mine.dtype)
-        start = 0
-        for (k0, k1), c in zip(self.bounds, counts, strict=True):
-            out[:, k0:k1] = flat[start:start + c].reshape(Q, k1 - k0, ny, nx)
-            start += c
-        return out
+        out = self.gather_planes(self.slab.populations(), root)
+        return out if self.comm.Get_rank() == root else None
 
     def check_health(self, step: int | None = None) -> float:
         """:meth:`lbm.solver.LBMSolver.check_health` over all ranks (collective).

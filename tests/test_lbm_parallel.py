@@ -200,3 +200,47 @@ def test_reduced_health_figures_give_the_solver_decision():
     with pytest.raises(LBMHealthError, match="Mach number 0.4 exceeds the limit 0.3") as err:
         _raise_unhealthy(np.array([0.0, 0.0, 1.0, (0.4 * CS) ** 2]), 9, 0.3)
     assert err.value.step == 9
+
+
+def _imb_after_one_step():
+    from lbm.imb import IMBCoupling
+
+    shape = (14, 10, 12)
+    imb = IMBCoupling(shape, 0.8, periodic=(True, True, False), subcells=4)
+    imb.set_particles([[5.3, 4.6, 6.8]], [3.2], velocities=[[0.01, -0.004, 0.007]],
+                      omegas=[[0.002, 0.001, -0.003]])
+    fl = LBMSolver(shape, 0.8, periodic=(True, True, False))
+    imb.step(fl.f, fl.f_next)
+    return imb
+
+
+def test_continued_force_torque_from_zero_is_segment_force_torque_bitwise():
+    # SlabIMB chains these sums through the ranks; from zero they must be exactly the
+    # single-process kernel's (the same fold), else 2 ranks could not match 1 bitwise
+    from lbm.parallel_imb import continue_force_torque
+
+    imb = _imb_after_one_step()
+    assert np.abs(imb.force).max() > 0.0 and np.abs(imb.torque).max() > 0.0
+    nz, ny, nx = imb.shape
+    acc = np.zeros((1, 6))
+    continue_force_torque(imb._slot_order, imb.part_seg_start, imb.part_ijk, imb.seg_sum,
+                          imb.positions, (nx, ny, nz, True, True, False), acc)
+    assert np.array_equal(acc[:, :3], imb.force)
+    assert np.array_equal(acc[:, 3:], imb.torque)
+
+
+def test_keep_planes_drops_exactly_the_entries_outside_the_planes():
+    from lbm.parallel_imb import keep_planes
+
+    imb = _imb_after_one_step()
+    _, ny, nx = imb.shape
+    n0 = int(imb.counts[0])
+    nodes = imb.entry_node[:n0].copy()
+    eps = imb.entry_eps[:n0].copy()
+    keep = (nodes // (nx * ny) >= 5) & (nodes // (nx * ny) < 8)
+    keep_planes(np.array([0]), imb.offsets, imb.counts, imb.entry_node, imb.entry_eps,
+                nx * ny, 5, 8)
+    n1 = int(imb.counts[0])
+    assert 0 < n1 < n0 and n1 == int(keep.sum())
+    assert np.array_equal(imb.entry_node[:n1], nodes[keep])
+    assert np.array_equal(imb.entry_eps[:n1], eps[keep])

@@ -85,6 +85,26 @@ def test_two_rank_liggghts_follows_the_one_rank_trajectory(tmp_path):
     assert max(out["max_position_rel_diff"]) <= 1e-12, out["max_position_rel_diff"]
 
 
+@needs_mpi
+def test_two_rank_coupled_run_equals_one_process(tmp_path):
+    # coupling.checks.mpi_coupled: two charged spheres straddling the slab plane, six
+    # coupled steps on 2 ranks (MpiCoupledSimulation) and in one process.
+    out = _mpirun("coupled", tmp_path)
+    assert out["ranks"] == 2 and out["steps"] == 6
+    assert out["status"] == "completed" and out["status_one"] == "completed"
+    assert out["slab_bounds"] == [[0, 12], [12, 24]]  # LIGGGHTS' plane z = 0.6 mm
+    # own nodes see the same footprints in the same particle order (lbm.parallel_imb):
+    # the populations are bitwise those of one process
+    assert out["populations_equal"], out
+    # the particles moved, and moved alike: a straddling footprint's force is summed by
+    # slab, so it differs from one process by round-off only (1e-16 relative per step;
+    # 1e-10 is the bound the 2-rank run is required to meet)
+    assert out["max_travel_m"] > 1e-8
+    assert out["max_position_rel_diff"] <= 1e-10, out
+    for halo in out["halo_bytes_sent_per_step"]:  # one face each, 5 x 24 x 32 float64
+        assert halo == 5 * 24 * 32 * 8
+
+
 def _python(code: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.run([sys.executable, "-c", code], env=env, cwd=str(ROOT),

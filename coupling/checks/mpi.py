@@ -15,6 +15,9 @@ Each is an MPI program: every rank runs it, rank 0 prints one JSON object.
     and, on rank 0, over ``MPI.COMM_SELF``: the largest position difference by atom id
     at each checkpoint, the sub-domain planes against :func:`coupling.parallel.z_planes`,
     and how many atoms changed rank.
+``coupled``
+    One coupled run (:class:`coupling.mpi_run.MpiCoupledSimulation`) against one
+    process: :mod:`coupling.checks.mpi_coupled`.
 
 Needs mpi4py (the ``mpi`` extra, ``docs/mpi-design.md``), imported through
 :func:`coupling.parallel.import_mpi` so that it binds to LIGGGHTS' Open MPI; launch with
@@ -191,10 +194,11 @@ def main(argv: list[str] | None = None) -> int:
     """Run one check over ``MPI.COMM_WORLD``; rank 0 prints its JSON object."""
     p = argparse.ArgumentParser(prog="python -m coupling.checks.mpi",
                                 description="MPI checks of the lattice slabs and LIGGGHTS")
-    p.add_argument("check", choices=("lattice", "liggghts"))
+    p.add_argument("check", choices=("lattice", "liggghts", "coupled"))
     p.add_argument("--json", action="store_true", help="print JSON (the only format)")
     p.add_argument("--log-dir", type=Path, default=Path("."),
-                   help="folder for the LIGGGHTS logs (liggghts check)")
+                   help="folder for the LIGGGHTS logs (liggghts check) and the run "
+                        "folders (coupled check)")
     a = p.parse_args(argv)
     from coupling.parallel import import_mpi
 
@@ -202,6 +206,11 @@ def main(argv: list[str] | None = None) -> int:
     comm = MPI.COMM_WORLD
     if a.check == "lattice":
         out = lattice_check(comm)
+    elif a.check == "coupled":
+        from coupling.checks.mpi_coupled import coupled_check
+
+        a.log_dir.mkdir(parents=True, exist_ok=True)
+        out = coupled_check(comm, a.log_dir)
     else:
         a.log_dir.mkdir(parents=True, exist_ok=True)
         out = liggghts_check(comm, a.log_dir)
