@@ -34,6 +34,8 @@ COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
                        "cost of the IMB coupling against the plain LBM step (JSON)"),
     ("bench", "coupled"): ("coupling.checks.bench_coupled",
                            "per-part cost of coupled scenes (JSON)"),
+    ("bench", "scaling"): ("coupling.checks.bench_scaling",
+                           "coupled fracture step on 1 and N MPI ranks, and a model (JSON)"),
     ("reproduce",): ("coupling.studies.reproduce.report",
                      "reproduce the studies of Leonardi et al. (2016)"),
     ("study", "tradeoff"): ("coupling.studies.tradeoff", "speed against accuracy"),
