@@ -155,3 +155,20 @@ def test_without_mpi4py_the_mpi_classes_name_the_extra():
         MpiLattice(None, (4, 4, 4), 0.8)
     with pytest.raises(ImportError, match="`mpi` extra"):
         Liggghts(comm=object())
+
+
+def test_without_mpirun_a_run_stays_one_process_and_imports_no_mpi(monkeypatch):
+    for name in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "OMPI_COMM_WORLD_RANK", "PMI_RANK"):
+        monkeypatch.delenv(name, raising=False)
+    check = ("import sys\nfrom coupling.driver import CoupledSimulation\n"
+             "from coupling.mpi_run import is_root, launched_ranks, simulation_class\n"
+             "print(launched_ranks(), is_root(), simulation_class().__name__, "
+             "'mpi4py' in sys.modules)")
+    alone = _python(check)
+    assert alone.returncode == 0, alone.stderr[-2000:]
+    assert alone.stdout.split() == ["1", "True", "CoupledSimulation", "False"]
+    monkeypatch.setenv("OMPI_COMM_WORLD_SIZE", "2")
+    monkeypatch.setenv("OMPI_COMM_WORLD_RANK", "1")
+    ranks = _python(check)  # the class is chosen; MPI is imported only when it is built
+    assert ranks.returncode == 0, ranks.stderr[-2000:]
+    assert ranks.stdout.split() == ["2", "False", "MpiCoupledSimulation", "False"]
