@@ -83,6 +83,26 @@ def test_two_rank_liggghts_follows_the_one_rank_trajectory(tmp_path):
     assert max(out["max_position_rel_diff"]) <= 1e-12, out["max_position_rel_diff"]
 
 
+@needs_mpi
+def test_two_rank_coupled_run_equals_one_process(tmp_path):
+    # coupling.checks.mpi_coupled: two charged spheres straddling the slab plane, six
+    # coupled steps on 2 ranks (MpiCoupledSimulation) and in one process.
+    out = _mpirun("coupled", tmp_path)
+    assert out["ranks"] == 2 and out["steps"] == 6
+    assert out["status"] == "completed" and out["status_one"] == "completed"
+    assert out["slab_bounds"] == [[0, 12], [12, 24]]  # LIGGGHTS' plane z = 0.6 mm
+    # own nodes see the same footprints in the same particle order (lbm.parallel_imb):
+    # the populations are bitwise those of one process
+    assert out["populations_equal"], out
+    # the particles moved, and moved alike: a straddling footprint's force is summed by
+    # slab, so it differs from one process by round-off only (1e-16 relative per step;
+    # 1e-10 is the bound the 2-rank run is required to meet)
+    assert out["max_travel_m"] > 1e-8
+    assert out["max_position_rel_diff"] <= 1e-10, out
+    for halo in out["halo_bytes_sent_per_step"]:  # one face each, 5 x 24 x 32 float64
+        assert halo == 5 * 24 * 32 * 8
+
+
 def _python(code: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     return subprocess.run([sys.executable, "-c", code], env=env, cwd=str(ROOT),
@@ -126,10 +146,27 @@ def test_lattice_planes_measure_from_the_lattice_low_face():
 @pytest.mark.skipif(HAVE_MPI4PY, reason="mpi4py is installed: the missing-extra message "
                                         "cannot be seen here")
 def test_without_mpi4py_the_mpi_classes_name_the_extra():
-    from coupling.parallel import MpiLiggghts
+    from coupling.liggghts import Liggghts
     from lbm.parallel import MpiLattice
 
     with pytest.raises(ImportError, match="`mpi` extra"):
         MpiLattice(None, (4, 4, 4), 0.8)
     with pytest.raises(ImportError, match="`mpi` extra"):
-        MpiLiggghts(None)
+        Liggghts(comm=object())
+
+
+def test_without_mpirun_a_run_stays_one_process_and_imports_no_mpi(monkeypatch):
+    for name in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "OMPI_COMM_WORLD_RANK", "PMI_RANK"):
+        monkeypatch.delenv(name, raising=False)
+    check = ("import sys\nfrom coupling.driver import CoupledSimulation\n"
+             "from coupling.mpi_run import is_root, launched_ranks, simulation_class\n"
+             "print(launched_ranks(), is_root(), simulation_class().__name__, "
+             "'mpi4py' in sys.modules)")
+    alone = _python(check)
+    assert alone.returncode == 0, alone.stderr[-2000:]
+    assert alone.stdout.split() == ["1", "True", "CoupledSimulation", "False"]
+    monkeypatch.setenv("OMPI_COMM_WORLD_SIZE", "2")
+    monkeypatch.setenv("OMPI_COMM_WORLD_RANK", "1")
+    ranks = _python(check)  # the class is chosen; MPI is imported only when it is built
+    assert ranks.returncode == 0, ranks.stderr[-2000:]
+    assert ranks.stdout.split() == ["2", "False", "MpiCoupledSimulation", "False"]

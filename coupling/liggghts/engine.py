@@ -3,6 +3,10 @@
 How it keeps the external impulse exact, the per-atom views valid and the wall forces
 sampled inside LIGGGHTS is explained in :mod:`coupling.liggghts`; the C calls go through
 :mod:`coupling.liggghts.library`.
+
+Over MPI (``Liggghts(comm=...)``) every rank holds the instance and makes the same calls;
+the sub-domains, owned atoms and by-id gathers are in :mod:`coupling.liggghts.ranks`, the
+wall read-outs in :mod:`coupling.liggghts.walls`.
 """
 
 from __future__ import annotations
@@ -19,8 +23,10 @@ import numpy as np
 
 from coupling.deck_check import VariableValue, format_variables
 from coupling.liggghts import restart
-from coupling.liggghts.library import AtomArrays, Handle, Library
+from coupling.liggghts.library import AtomArrays, Handle, Library, comm_handle
+from coupling.liggghts.ranks import RankedAtoms
 from coupling.liggghts.spheres import insert_many, insert_one
+from coupling.liggghts.walls import WallReadouts
 from lbm.arguments import choice, integer, real, vector3
 
 #: Fix ID of ``couple/lb/onetoone`` in the bundled decks.
@@ -52,6 +58,7 @@ def _num(x: float) -> str:
     return format(float(x), ".17g")
 
 
+
 def _step_count(name: str, value: object) -> int:
     """``value`` as a step count for one ``run``, 1 .. 2**31 - 1."""
     n = integer(name, value)
@@ -76,7 +83,7 @@ def _atoms_by_id(array: str, doc: str) -> Callable[[Liggghts], np.ndarray]:
     return by_id
 
 
-class Liggghts:
+class Liggghts(RankedAtoms, WallReadouts):
     """One in-process LIGGGHTS instance (SI units).
 
     Parameters
@@ -88,6 +95,11 @@ class Liggghts:
         Path of ``libliggghts.so.3`` (default: ``$EMLBDEM_LIGGGHTS_LIB`` or Debian's).
     coupling_fix : str
         ID of the deck's ``fix couple/lb/onetoone`` used by :meth:`set_external`.
+    comm : ``mpi4py.MPI.Comm``, optional
+        Run LIGGGHTS over the ranks of this communicator (see the module docstring;
+        every rank constructs the instance).  Each rank then writes its own log: a
+        ``{rank}`` in ``log_path`` is replaced by the rank, else ``.<rank>`` is
+        appended when ``comm`` has more than one rank.  Default: one process, no MPI.
 
     Examples
     --------
@@ -101,15 +113,28 @@ class Liggghts:
 
     def __init__(self, *, log_path: str | os.PathLike | None = None,
                  library: str | os.PathLike | None = None,
-                 coupling_fix: str = COUPLING_FIX_ID) -> None:
+                 coupling_fix: str = COUPLING_FIX_ID, comm: object = None) -> None:
         if not isinstance(coupling_fix, str) or not _ID_RE.match(coupling_fix):
             raise ValueError(f"coupling_fix must be a LIGGGHTS ID, got {coupling_fix!r}")
         self._lib = Library(library)
+        self.comm = comm
+        if comm is None:
+            self.rank, self.size = 0, 1
+        else:
+            comm_handle(comm)  # TypeError before anything opens
+            self.rank, self.size = int(comm.Get_rank()), int(comm.Get_size())
         self._owns_log = log_path is None
         if log_path is None:
-            fd, name = tempfile.mkstemp(prefix="emlbdem-liggghts-", suffix=".log")
+            prefix = "emlbdem-liggghts-" if comm is None else f"emlbdem-liggghts-{self.rank}-"
+            fd, name = tempfile.mkstemp(prefix=prefix, suffix=".log")
             os.close(fd)
             log_path = name
+        elif comm is not None:
+            text = os.fspath(log_path)
+            if "{rank}" in text:
+                log_path = text.replace("{rank}", str(self.rank))
+            elif self.size > 1:
+                log_path = f"{text}.{self.rank}"
         self.log_path = Path(log_path).resolve()
         self.coupling_fix = coupling_fix
         handle = self._open_quietly([b"emlbdem", b"-screen", b"/dev/null", b"-log",
@@ -148,7 +173,7 @@ class Liggghts:
             with open(side, "wb") as tmp:
                 os.dup2(tmp.fileno(), 2)
                 try:
-                    handle = self._lib.open(args)
+                    handle = self._lib.open(args, self.comm)
                 finally:
                     os.dup2(saved, 2)
         finally:
@@ -178,7 +203,8 @@ class Liggghts:
         self._h = None
         self._atoms.clear()
         if self._trace_path is not None:
-            self._trace_path.unlink(missing_ok=True)
+            if self.rank == 0:
+                self._trace_path.unlink(missing_ok=True)
             self._trace_path = None
         if self._owns_log:
             try:
@@ -351,7 +377,8 @@ class Liggghts:
 
     @property
     def sorted_ids(self) -> np.ndarray:
-        """Atom ids in increasing order, shape (nlocal,): the row labels of ``*_by_id``."""
+        """Atom ids in increasing order, shape (nlocal,): the row labels of ``*_by_id``
+        (over MPI: of this rank's owned atoms)."""
         self._refresh()
         return self._atoms.sorted_ids
 
@@ -375,8 +402,18 @@ class Liggghts:
         return order[pos_c]
 
     def set_velocity(self, atom_id: int, velocity_m_s: Sequence[float]) -> None:
-        """Set the velocity of one atom (written in place; no setup needed)."""
+        """Set the velocity of one atom (written in place; no setup needed).
+
+        Over MPI every rank calls it and the rank that owns the atom writes it.
+        """
         v = vector3("velocity_m_s", velocity_m_s)
+        if self.comm is not None:
+            self._refresh()
+            ids = self._atoms.sorted_ids
+            at = int(np.searchsorted(ids, int(atom_id)))
+            if at < ids.size and ids[at] == int(atom_id):
+                self._get("v")[self._atoms.order[at]] = v
+            return
         self._get("v")[self.index_of_id(atom_id)[0]] = v
 
     # ------------------------------------------------------------------ particles
@@ -422,9 +459,10 @@ class Liggghts:
 
         Parameters
         ----------
-        force_n : ndarray, shape (natoms, 3)
-            Force on each atom, N; row k belongs to the atom ``sorted_ids[k]``.
-        torque_nm : ndarray, shape (natoms, 3)
+        force_n : ndarray, shape (nlocal, 3)
+            Force on each atom, N; row k belongs to the atom ``sorted_ids[k]`` (over MPI,
+            the atoms this rank owns).
+        torque_nm : ndarray, shape (nlocal, 3)
             Torque on each atom, N m, same row order.
 
         The values are held until the next call; the impulse over a run of N steps is
@@ -441,7 +479,8 @@ class Liggghts:
         torque = np.asarray(torque_nm, dtype=float)
         for name, arr in (("force_n", force), ("torque_nm", torque)):
             if arr.shape != (n, 3):
-                raise ValueError(f"{name} must have shape (natoms, 3) = ({n}, 3), "
+                rows = "natoms" if self.comm is None else "nlocal"
+                raise ValueError(f"{name} must have shape ({rows}, 3) = ({n}, 3), "
                                  f"got {arr.shape}")
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"{name} must be finite")
@@ -581,10 +620,14 @@ class Liggghts:
             self._start_trace()
         t0 = self.ntimestep
         self._advance(nsteps)
-        with open(self._trace_path, "rb") as fh:
-            fh.seek(self._trace_offset)
-            text = fh.read()
-            self._trace_offset = fh.tell()
+        text = b""
+        if self.rank == 0:  # LIGGGHTS' fix print writes on its first rank only
+            with open(self._trace_path, "rb") as fh:
+                fh.seek(self._trace_offset)
+                text = fh.read()
+        if self.comm is not None:
+            text = self.comm.bcast(text, root=0)
+        self._trace_offset += len(text)
         rows = np.array(text.split(), dtype=float).reshape(-1, 1 + len(self._wall_values))
         steps = t0 + 1 + np.arange(nsteps)
         if rows.shape[0] != nsteps or not np.array_equal(rows[:, 0], steps):
@@ -597,11 +640,16 @@ class Liggghts:
 
     def _start_trace(self) -> None:
         """Create the per-step ``fix print`` of the wall values into a temporary file."""
-        fd, name = tempfile.mkstemp(prefix="emlbdem-walltrace-", suffix=".txt")
-        os.close(fd)
+        name = ""
+        if self.rank == 0:
+            fd, name = tempfile.mkstemp(prefix="emlbdem-walltrace-", suffix=".txt")
+            os.close(fd)
+        if self.comm is not None:  # one file, named alike in every rank's command
+            name = self.comm.bcast(name, root=0)
         path = Path(name)
         if not _PATH_RE.match(str(path)):
-            path.unlink()
+            if self.rank == 0:
+                path.unlink()
             raise ValueError(f"the temporary directory gives a trace path LIGGGHTS "
                              f"cannot take unquoted: {path} (allowed: {_PATH_RE.pattern})")
         fields = " ".join(f"$({v})" for v in ["step", *self._wall_values])
@@ -612,7 +660,7 @@ class Liggghts:
 
     def _stop_trace(self) -> None:
         self._send(f"unfix {_WALL_TRACE_ID}")
-        if self._trace_path is not None:
+        if self._trace_path is not None and self.rank == 0:
             self._trace_path.unlink(missing_ok=True)
         self._trace_path = None
         self._trace_offset = 0
@@ -705,70 +753,3 @@ class Liggghts:
         if chunk_steps is not None and values:
             self._start_mean(math.gcd(self.ntimestep, chunk_steps))
 
-    @property
-    def walls(self) -> tuple[str, ...]:
-        """Declared wall names (plane walls first)."""
-        return tuple(self._planes + self._meshes)
-
-    @property
-    def plane_walls(self) -> tuple[str, ...]:
-        """Declared plane walls (``wall/gran ... primitive`` fix IDs)."""
-        return tuple(self._planes)
-
-    @property
-    def mesh_walls(self) -> tuple[str, ...]:
-        """Declared mesh walls (``fix mesh/surface/stress`` IDs)."""
-        return tuple(self._meshes)
-
-    def _check_wall(self, name: str) -> None:
-        if name not in self._planes and name not in self._meshes:
-            raise KeyError(f"unknown wall {name!r}; known walls: {list(self.walls)} "
-                           f"(declare them with declare_walls)")
-
-    def _read_walls(self) -> np.ndarray:
-        """Force exerted by the particles on each declared wall, N, shape (nwalls, 3)."""
-        self._refresh()
-        out = np.empty((len(self._planes) + len(self._meshes), 3))
-        n = self._atoms.nlocal
-        for i, name in enumerate(self._planes):
-            # force_<id> is the force ON the particles FROM the wall: reverse it.  Summed
-            # column by column, without a copy: (1000, 3).sum(axis=0) took 4x as long.
-            view = self._atoms.views["wall:" + name]
-            out[i] = [-view[:, k].sum() for k in range(3)] if n else 0.0
-        h = self._handle()
-        for j, name in enumerate(self._meshes):
-            vec = self._lib.fix_vector(h, name, 3)
-            if vec is None:
-                raise RuntimeError(f"mesh wall {name!r} disappeared")
-            out[len(self._planes) + j] = vec
-        return out
-
-    def wall_force(self, name: str) -> np.ndarray:
-        """Force exerted by the particles on wall ``name`` at the last step, N, shape (3,)."""
-        self._check_wall(name)
-        return self._read_walls()[self.walls.index(name)]
-
-    def wall_forces(self) -> dict[str, np.ndarray]:
-        """Force exerted by the particles on each declared wall at the last step, N:
-        ``{name: (3,) array}``, read from LIGGGHTS' arrays after any run (``walls="off"``
-        included; no sampling fix needed)."""
-        return dict(zip(self.walls, self._read_walls(), strict=True))
-
-    def wall_force_mean(self, name: str) -> np.ndarray:
-        """Mean over the last run's steps of the force on wall ``name``, N, shape (3,).
-
-        Equal to the mean of the per-step forces (:meth:`wall_force_trace`) to
-        rounding, so ``nsteps * dt * mean`` is the impulse the particles gave the wall.
-        """
-        self._check_wall(name)
-        if name not in self._wall_mean:
-            raise RuntimeError("no wall samples: the last run must be run(n) with "
-                               "walls='mean' or 'trace'")
-        return self._wall_mean[name].copy()
-
-    def wall_force_trace(self, name: str) -> np.ndarray:
-        """Force on wall ``name`` after each step of the last run, N, shape (nsteps, 3)."""
-        self._check_wall(name)
-        if name not in self._wall_trace:
-            raise RuntimeError("no wall trace: run(n, walls='trace') first")
-        return self._wall_trace[name].copy()

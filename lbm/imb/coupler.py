@@ -335,6 +335,11 @@ class IMBCoupling:
         nz, ny, nx = self.shape
         return (nx, ny, nz) + self.periodic
 
+    def _cut_footprints(self, which: np.ndarray) -> None:
+        """Trim the fresh footprints of the particles ``which`` before the tables are
+        built from them: nothing here (every node is held); a slab of a lattice split over
+        ranks keeps only its own planes (:class:`lbm.parallel_imb.SlabIMB`)."""
+
     def _remap(self, which: np.ndarray) -> None:
         _, ny, nx = self.shape
         t0 = time.perf_counter()
@@ -342,6 +347,7 @@ class IMBCoupling:
             slots = (self.offsets, self.counts, self.entry_node, self.entry_eps)
             footprint.update_footprints(self.positions, self.radii, which, slots, self._grid,
                                         self.method_code, self.subcells)
+            self._cut_footprints(which)
             footprint.entry_coordinates(which, self.offsets, self.counts, self.entry_node, nx,
                                         ny, self.entry_ijk)
             self._mapped[which] = self.positions[which]
@@ -445,6 +451,8 @@ class IMBCoupling:
                                          self._operator_coefficients, self.periodic, covered,
                                          segments, self.node_mom, self.record_momentum,
                                          (self._scratch_f, self._scratch_m))
+            self.force[:] = 0.0
+            self.torque[:] = 0.0
             force.segment_force_torque(self._slot_order, (self.part_seg_start, self.part_ijk),
                                        self.seg_sum, self.positions, self._grid, out)
         else:
