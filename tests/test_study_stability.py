@@ -8,7 +8,6 @@ import csv
 import math
 
 import pytest
-from golden import golden
 
 from coupling.checks import bench_coupled
 from coupling.scene import MACH_STARTUP_FACTOR, lattice_mach, scene_from_dict
