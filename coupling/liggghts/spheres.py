@@ -109,7 +109,7 @@ def insert_many(dem: Liggghts, positions_m: object, diameters_m: object,
     pos, d, rho = check_spheres(dem.box, positions_m, diameters_m, densities_kg_m3,
                                 periodic)
     before = dem.natoms
-    first = int(dem.sorted_ids[-1]) + 1 if before else 1
+    first = dem._max_id() + 1 if before else 1
     folder = Path(tempfile.mkdtemp(prefix="emlbdem-spheres-"))
     data = folder / "spheres.data"
     try:
@@ -171,7 +171,7 @@ def insert_one(dem: Liggghts, centre_m: Sequence[float], diameter_m: float,
     if dem.natoms != before + 1:
         raise RuntimeError(f"create_atoms did not insert the sphere at {c.tolist()} "
                            f"(log: {dem.log_path})")
-    new_id = int(dem.sorted_ids[-1])
+    new_id = dem._max_id()
     dem._send(f"set atom {new_id} diameter {_num(d)} density {_num(rho)}")
     return new_id
 

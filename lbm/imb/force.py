@@ -26,7 +26,8 @@ def _store(force, torque, p, f, t):
 
 @njit(cache=True, parallel=True, error_model="numpy")
 def segment_force_torque(order, by_particle, seg_sum, positions, grid, out):
-    """Force (Eq. 20) and torque (Eq. 21) of every particle from its segments' sums.
+    """Force (Eq. 20) and torque (Eq. 21) of every particle from its segments' sums,
+    added to ``out``.
 
     ``seg_sum[s] = (sum B m_x, sum B m_y, sum B m_z, sum t B m_y, sum t B m_z)`` over the
     nodes ``t = 0 .. len - 1`` of segment ``s`` (``m`` the momentum exchange ``sum_i
@@ -39,6 +40,11 @@ def segment_force_torque(order, by_particle, seg_sum, positions, grid, out):
     streams them: read in row order through an index instead, it took 4.8 ms at 128^3
     with 35 % coverage (256 k segments), a fifth of a plain LBM step.
 
+    Each particle's six sums start from its rows of ``out`` and continue over its
+    segments: ``out`` set to zero gives the totals (``0.0 - s`` is ``-s`` bit for bit),
+    and sums carried in from the slabs below continue as one process adds them
+    (:meth:`lbm.parallel_imb.SlabIMB.reduced_forces`).
+
     Parameters
     ----------
     order : (n,) int64, the particle order of the segments.
@@ -47,8 +53,8 @@ def segment_force_torque(order, by_particle, seg_sum, positions, grid, out):
     seg_sum : (capacity, 5) float64, the segment sums of the last step, particle order.
     positions : (n, 3) float64, centres (lattice units).
     grid : (nx, ny, nz, px, py, pz), grid size and periodic axes.
-    out : ``(force, torque)``, (n, 3) float64 each, output (momentum per time step,
-        lattice units).
+    out : ``(force, torque)``, (n, 3) float64 each, in/out: the sums continued
+        (momentum per time step, lattice units).
     """
     part_seg_start, part_ijk = by_particle
     nx, ny, nz, px, py, pz = grid
@@ -58,7 +64,8 @@ def segment_force_torque(order, by_particle, seg_sum, positions, grid, out):
         x = positions[p, 0]
         y = positions[p, 1]
         z = positions[p, 2]
-        fx = fy = fz = tx = ty = tz = 0.0
+        fx, fy, fz = force[p, 0], force[p, 1], force[p, 2]
+        tx, ty, tz = torque[p, 0], torque[p, 1], torque[p, 2]
         for s in range(part_seg_start[w], part_seg_start[w + 1]):
             sx = seg_sum[s, 0]
             sy = seg_sum[s, 1]

@@ -55,19 +55,22 @@ def interior_momentum(f_flat, c, entries, positions, grid, momentum, angular):
         entries of :class:`lbm.imb.IMBCoupling` (module docstring).
     positions : (n, 3) float64, particle centres (lattice units).
     grid : tuple ``(nx, ny, nz, px, py, pz)``, node counts and periodic axes.
-    momentum, angular : (n, 3) float64, output ``P_d`` and ``L_d`` (lattice units:
-        momentum and angular momentum with rho = dx = dt = 1).
+    momentum, angular : (n, 3) float64, in/out: ``P_d`` and ``L_d`` added to what they
+        hold (lattice units: momentum and angular momentum with rho = dx = dt = 1).  Set
+        to zero they give the sums (``0.0 + x`` is ``x`` bit for bit); sums carried in
+        from the slabs below continue as one process adds them
+        (:meth:`lbm.parallel_imb.SlabIMB.interior_momentum`).
     """
     offsets, counts, entry_node, entry_b, entry_ijk = entries
     nx, ny, nz, px, py, pz = grid
     nq = c.shape[0]
     for p in prange(counts.size):
-        mx = 0.0
-        my = 0.0
-        mz = 0.0
-        lx = 0.0
-        ly = 0.0
-        lz = 0.0
+        mx = momentum[p, 0]
+        my = momentum[p, 1]
+        mz = momentum[p, 2]
+        lx = angular[p, 0]
+        ly = angular[p, 1]
+        lz = angular[p, 2]
         s = offsets[p]
         for e in range(s, s + counts[p]):
             node = entry_node[e]
