@@ -85,6 +85,7 @@ def test_two_rank_liggghts_follows_the_one_rank_trajectory(tmp_path):
     assert max(out["max_position_rel_diff"]) <= 1e-12, out["max_position_rel_diff"]
 
 
+@pytest.mark.slow  # mpirun: two processes compiling the coupled kernels
 @needs_mpi
 def test_two_rank_coupled_run_equals_one_process(tmp_path):
     # coupling.checks.mpi_coupled: two charged spheres straddling the slab plane, six
