@@ -356,7 +356,6 @@ class CoupledSimulation:
         return None
 
     def _build_fluid(self) -> None:
-        from lbm.solver import LBMSolver
         from lbm.units import LatticeUnits
 
         s = self.scene
@@ -366,15 +365,23 @@ class CoupledSimulation:
         nx, ny, nz = d.nodes
         accel = np.asarray(s.body_force.acceleration_m_s2) + self._weight_balance
         g = np.asarray(units.to_lattice(accel, "acceleration"), dtype=float)
-        solid = None
         self._origin_m = self._lattice_origin()
-        if isinstance(s.domain, FractureDomain):
-            solid = self._fracture_mask()
-        self.fluid = LBMSolver((nz, ny, nx), d.tau, periodic=s.domain.periodic, solid=solid,
-                               body_force=tuple(g), dtype=np.dtype(lat.precision),
-                               mach_limit=lat.mach_limit)
+        solid = self._fracture_mask() if isinstance(s.domain, FractureDomain) else None
+        self.fluid = self._make_fluid((nz, ny, nx), g, solid)
         self.units = units
         self._g_lattice = g
+
+    def _make_fluid(self, shape: tuple[int, int, int], g: np.ndarray,
+                    solid: np.ndarray | None) -> Any:
+        """The lattice of :meth:`_build_fluid`: an :class:`lbm.solver.LBMSolver` of
+        ``shape`` (nz, ny, nx), body force ``g`` (lattice units) and wall mask ``solid``."""
+        from lbm.solver import LBMSolver
+
+        s = self.scene
+        lat = s.lattice
+        return LBMSolver(shape, s.derived.tau, periodic=s.domain.periodic, solid=solid,
+                         body_force=tuple(g), dtype=np.dtype(lat.precision),
+                         mach_limit=lat.mach_limit)
 
     def _fracture_mask(self) -> np.ndarray:
         """Voxel mask of the rock, bool (nz, ny, nx), True = solid (:func:`solid_mask`: node

@@ -189,30 +189,17 @@ class MpiCoupledSimulation(CoupledSimulation):
         planes[-1] = max(planes[-1], float(nz))
         return planes
 
-    def _build_fluid(self) -> None:
+    def _make_fluid(self, shape: tuple[int, int, int], g: np.ndarray,
+                    solid: np.ndarray | None) -> Any:
+        """This rank's slab of the lattice (:class:`lbm.parallel.MpiLattice`)."""
         from lbm.parallel import MpiLattice
-        from lbm.units import LatticeUnits
 
         s = self.scene
-        d = s.derived
         lat = s.lattice
-        units = LatticeUnits(lat.dx_m, d.lbm_dt_s, s.fluid.density_kg_m3)
-        nx, ny, nz = d.nodes
-        accel = np.asarray(s.body_force.acceleration_m_s2) + self._weight_balance
-        g = np.asarray(units.to_lattice(accel, "acceleration"), dtype=float)
-        self._origin_m = self._lattice_origin()
-        solid = None
-        from coupling.scene import FractureDomain
-
-        if isinstance(s.domain, FractureDomain):
-            solid = self._fracture_mask()
-        self.fluid = MpiLattice(self.comm, (nz, ny, nx), d.tau,
-                                planes=self._slab_planes(nz),
-                                periodic=tuple(bool(p) for p in s.domain.periodic),
-                                solid=solid, body_force=tuple(g),
-                                dtype=np.dtype(lat.precision), mach_limit=lat.mach_limit)
-        self.units = units
-        self._g_lattice = g
+        return MpiLattice(self.comm, shape, s.derived.tau, planes=self._slab_planes(shape[0]),
+                          periodic=tuple(bool(p) for p in s.domain.periodic),
+                          solid=solid, body_force=tuple(g),
+                          dtype=np.dtype(lat.precision), mach_limit=lat.mach_limit)
 
     def _build_imb(self) -> None:
         from lbm.parallel_imb import SlabIMB
