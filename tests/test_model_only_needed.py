@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from scene_fixtures import DEM_ONLY_DT_S, SMALL_CHARGED_BOX, with_sections, without_fluid
 
-from coupling.scene import scene_from_dict
+from coupling.scene import SceneError, scene_from_dict
 
 #: The shared small scene (tests/scene_fixtures.py), run for four LBM steps.
 BASE: dict[str, Any] = {**SMALL_CHARGED_BOX, "run": {"seconds": 4 * 9e-4}}
@@ -130,14 +130,18 @@ def test_coulomb_disabled_is_not_built(tmp_path):
     assert sim.em.coulomb is False
 
 
-def test_zero_magnetic_field_skips_the_magnetic_term(tmp_path):
-    fields = {"electric": BASE["fields"]["electric"],
-              "magnetic": {"amplitude_t": [0.0, 0.0, 0.0], "frequency_hz": 50.0}}
+def test_no_magnetic_field_skips_the_magnetic_term(tmp_path):
+    """Without a [fields.magnetic] section there is no magnetic term; a B that is zero at
+    all times is refused by the scene, naming the key (a section that does nothing)."""
+    fields = {"electric": BASE["fields"]["electric"]}
     summary, sim = run(scene_dict(fields=fields), tmp_path / "b0")
     check_summary(summary, {"dem", "lbm", "imb", "walls", "lorentz_e"})
     assert sim.em.magnetic_field is None
+    zero = {**fields, "magnetic": {"amplitude_t": [0.0, 0.0, 0.0], "frequency_hz": 50.0}}
+    with pytest.raises(SceneError, match="fields.magnetic.amplitude_t"):
+        scene_from_dict(scene_dict(fields=zero))
     # positive control: a non-zero B is built and listed
-    fields["magnetic"]["amplitude_t"] = [0.0, 0.0, 1e-3]
+    fields["magnetic"] = {"amplitude_t": [0.0, 0.0, 1e-3], "frequency_hz": 50.0}
     summary, sim = run(scene_dict(fields=fields), tmp_path / "b1")
     assert "lorentz_b" in summary.active_parts and sim.em.magnetic_field is not None
 

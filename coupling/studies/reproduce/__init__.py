@@ -25,7 +25,8 @@ processes, or ``--scheduler``), each in its own subprocess; finished points are 
 
 Scales (:data:`SCALES`): ``paper`` uses the bundled scenes as they are (48^3 nodes, dx = 50 um,
 a/dx = 5, E0 in 1e6..1e12 N/C by decades, f in 25/50/75/100 Hz); ``ci`` coarsens the lattice to
-24^3 (dx = 100 um, a/dx = 2.5, dt = 2.5e-4 s, tau = 0.575), takes E0 in {1e6, 1e9, 1e12} N/C and
+24^3 (dx = 100 um, a/dx = 2.5, dt = 2.0e-4 s, tau = 0.56: the start-up Mach estimate of
+q E0 = 1e-6 N stays under 0.1), takes E0 in {1e6, 1e9, 1e12} N/C and
 f in {25, 50, 100} Hz, and softens the DEM contact modulus to 1e7 Pa (60 instead of 600 DEM
 substeps per LBM step at the Rayleigh limit; the free particles of these studies touch nothing
 except in the points flagged ``wall-contact``).

@@ -68,7 +68,7 @@ class ScaleSpec:
 #: The two scales (described in the :mod:`coupling.studies.reproduce` docstring).
 SCALES: Mapping[str, ScaleSpec] = {
     "ci": ScaleSpec("ci", fields_n_c=(1e6, 1e9, 1e12), frequencies_hz=(25.0, 50.0, 100.0),
-                    dx_m=1.0e-4, dt_s=2.5e-4, dem_substeps=60, dem_youngs_modulus_pa=1.0e7,
+                    dx_m=1.0e-4, dt_s=2.0e-4, dem_substeps=60, dem_youngs_modulus_pa=1.0e7,
                     fracture_cycles=1.0, fracture_dx_m=5.0e-5, fracture_dt_s=1.0e-5,
                     fracture_dem_substeps=15),
     "paper": ScaleSpec("paper", fields_n_c=(1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12),
