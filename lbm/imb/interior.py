@@ -26,20 +26,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from lbm.imb.velocity import _min_image
 from lbm.lattice import C
 
 __all__ = ["interior_momentum"]
 
 #: Lattice velocities as float64, shape (15, 3).
 _C = np.ascontiguousarray(C, dtype=np.float64)
-
-
-@njit(cache=True, inline="always")
-def _image(d, n, periodic):  # pragma: no cover - numba
-    """Minimum image of the separation ``d`` on an axis of ``n`` nodes."""
-    if periodic:
-        return d - n * np.floor(d / n + 0.5)
-    return d
 
 
 @njit(cache=True, parallel=True)
@@ -86,9 +79,9 @@ def interior_momentum(f_flat, c, entries, positions, grid, momentum, angular):
             jx *= b
             jy *= b
             jz *= b
-            rx = _image(entry_ijk[0, e] + 0.5 - positions[p, 0], nx, px)
-            ry = _image(entry_ijk[1, e] + 0.5 - positions[p, 1], ny, py)
-            rz = _image(entry_ijk[2, e] + 0.5 - positions[p, 2], nz, pz)
+            rx = _min_image(entry_ijk[0, e] + 0.5 - positions[p, 0], nx, px)
+            ry = _min_image(entry_ijk[1, e] + 0.5 - positions[p, 1], ny, py)
+            rz = _min_image(entry_ijk[2, e] + 0.5 - positions[p, 2], nz, pz)
             mx += jx
             my += jy
             mz += jz
