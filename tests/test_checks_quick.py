@@ -40,3 +40,15 @@ def test_coulomb_pair_runs_through_liggghts_to_a_short_separation():
     assert r["case"] == "coulomb_pair" and r["steps"] > 0
     assert r["separation_m"] >= 1.02e-3
     assert r["measured"] > 0.0 and math.isfinite(r["rel_error"])
+
+
+def test_child_json_reads_rank_0s_line_among_terminal_codes():
+    from coupling.checks import child_json
+
+    # what `mpirun -n 2` printed with colorama installed: one rank's reset code before rank
+    # 0's line, the other's after it
+    out = '\x1b[0m{"ranks": 2, "equal": true}\n\x1b[0m'
+    assert child_json(out, "mpirun") == {"ranks": 2, "equal": True}
+    assert child_json('notice\n[1, 2]\n{"a": 1}\n', "child") == {"a": 1}
+    with pytest.raises(RuntimeError, match="child printed no JSON line"):
+        child_json("\x1b[0m\x1b[0m", "child")

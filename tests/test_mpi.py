@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import importlib.metadata
 import importlib.util
-import json
 import os
 import subprocess
 import sys
@@ -18,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from coupling.checks import child_json
 from coupling.parallel import lattice_planes, z_planes
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -48,7 +48,7 @@ def _mpirun(check: str, tmp_path: Path, ranks: int = 2) -> dict:
     proc = subprocess.run(argv, env=env, cwd=str(ROOT), capture_output=True, text=True,
                           timeout=900, check=False)
     assert proc.returncode == 0, f"{' '.join(argv)} failed:\n{proc.stderr[-4000:]}"
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    return child_json(proc.stdout, ' '.join(argv))
 
 
 @pytest.mark.slow  # mpirun: two processes compiling their kernels

@@ -45,6 +45,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from coupling.checks import child_json
+
 MPIRUN = Path("/usr/bin/mpirun.openmpi")
 #: Network model: bandwidth 25 Gb/s, latency per message.
 BETA_B_S = 25e9 / 8
@@ -127,7 +129,7 @@ def _run_ranks(ranks: int, spec_path: Path) -> dict[str, Any]:
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(argv)} failed ({proc.returncode}):\n"
                            f"{proc.stderr[-3000:]}")
-    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    res = child_json(proc.stdout, ' '.join(argv))
     res["process_s"] = time.perf_counter() - t0
     return res
 

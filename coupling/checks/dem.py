@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from coupling.checks import child_json
 from coupling.checks.lammps import ImpactMetrics, child_environment, contact_metrics
 from coupling.deck_check import DEFAULT_BINARY, format_variables
 from coupling.liggghts import BOX_WALLS, Liggghts
@@ -251,7 +252,7 @@ def lammps_metrics(timeout_s: float = 300.0) -> dict[str, ImpactMetrics]:
     if proc.returncode != 0:
         raise RuntimeError(f"the LAMMPS child failed (status {proc.returncode}):\n"
                            f"{proc.stderr[-3000:]}")
-    data = json.loads(proc.stdout.strip().splitlines()[-1])
+    data = child_json(proc.stdout, ' '.join(argv))
     return {kind: ImpactMetrics(**data[kind]) for kind in ("wall", "pair")}
 
 

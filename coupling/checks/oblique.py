@@ -55,6 +55,7 @@ from typing import Any
 
 import numpy as np
 
+from coupling.checks import child_json
 from coupling.checks.lammps import child_environment
 from lbm.arguments import choice, real
 from liggghts_inputs import DECK_DIR
@@ -297,7 +298,7 @@ def lammps_oblique(impacts: Sequence[tuple[str, float, float, bool]],
     if proc.returncode != 0:
         raise RuntimeError(f"the LAMMPS child failed (status {proc.returncode}):\n"
                            f"{proc.stderr[-3000:]}")
-    return json.loads(proc.stdout.strip().splitlines()[-1])
+    return child_json(proc.stdout, ' '.join(argv))
 
 
 def _case(name: str, measured: float, reference: float, tolerance: float,
