@@ -19,7 +19,8 @@ from collections.abc import Sequence
 
 from coupling import __version__
 
-#: (command words) -> (module, one-line help).
+#: (command words) -> (module, one-line help).  One entry a command, spelled out: the
+#: table is the CLI's index, so its rows look alike on purpose.
 COMMANDS: dict[tuple[str, ...], tuple[str, str]] = {
     ("run",): ("coupling.run_cli", "run a scene (the bundled default without SCENE)"),
     ("validate", "dem"): ("coupling.checks.dem",

@@ -332,6 +332,19 @@ def _raise_unhealthy(stats: np.ndarray, step: int, mach_limit: float) -> float:
     return ma
 
 
+def _slab_buffer(name: str, doc: str) -> property:
+    """A read-write property of :class:`MpiLattice` that is the extended slab solver's
+    population buffer ``name`` (``f`` or ``f_next``), so a coupled driver's step kernels
+    and :meth:`lbm.solver.LBMSolver.swap` act on the slab's arrays."""
+    def get(self: MpiLattice) -> np.ndarray:
+        return getattr(self.slab.solver, name)
+
+    def put(self: MpiLattice, value: np.ndarray) -> None:
+        setattr(self.slab.solver, name, value)
+
+    return property(get, put, doc=doc)
+
+
 class MpiLattice:
     """The lattice over the ranks of an mpi4py communicator, one z slab per rank.
 
@@ -402,23 +415,10 @@ class MpiLattice:
         return self.comm.Get_rank() == 0
 
     # -- the LBMSolver interface of a coupled driver ----------------------------------
-    @property
-    def f(self) -> np.ndarray:
-        """Post-collision populations of the extended slab, (15, n_own + 2, ny, nx)."""
-        return self.slab.solver.f
-
-    @f.setter
-    def f(self, value: np.ndarray) -> None:
-        self.slab.solver.f = value
-
-    @property
-    def f_next(self) -> np.ndarray:
-        """The buffer the next step of the extended slab writes into."""
-        return self.slab.solver.f_next
-
-    @f_next.setter
-    def f_next(self, value: np.ndarray) -> None:
-        self.slab.solver.f_next = value
+    f = _slab_buffer("f", "Post-collision populations of the extended slab, "
+                          "(15, n_own + 2, ny, nx).")
+    f_next = _slab_buffer("f_next", "The buffer the next step of the extended slab writes "
+                                    "into.")
 
     def swap(self) -> None:
         """:meth:`lbm.solver.LBMSolver.swap` of the extended slab, then :meth:`exchange`

@@ -10,7 +10,7 @@ import time
 
 from numba import njit
 from numba.core import event
-from scene_fixtures import SMALL_CHARGED_BOX
+from scene_fixtures import SMALL_CHARGED_BOX, dump_toml, with_sections
 
 from coupling import run_loop, warmup
 from coupling.driver import CoupledSimulation
@@ -107,36 +107,9 @@ def test_a_run_that_compiles_says_so_once_and_its_bar_leaves_the_compile_out(
 
 def test_warm_scene_runs_one_step_in_a_scratch_folder(tmp_path, monkeypatch, capsys):
     toml = tmp_path / "small.toml"
-    toml.write_text("""
-[domain]
-kind = "box"
-size_m = [2.4e-3, 2.4e-3, 2.4e-3]
-wall_material = "q"
-[fluid]
-density_kg_m3 = 1000.0
-viscosity_pa_s = 1e-3
-[lattice]
-dx_m = 1.5e-4
-tau = 0.62
-[[particles]]
-position_m = [1.2e-3, 1.2e-3, 1.2e-3]
-diameter_m = 6e-4
-density_kg_m3 = 2650.0
-charge_c = 5e-16
-material = "q"
-[materials.q]
-youngs_modulus_pa = 1e7
-poisson_ratio = 0.17
-restitution = 0.9
-friction = 0.5
-[dem]
-substeps = 200
-[fields.electric]
-amplitude_n_c = [1e9, 0.0, 0.0]
-frequency_hz = 50.0
-[run]
-seconds = 0.1
-""")
+    # the shared small scene, without per-step particle output, for 0.1 s
+    scene = {k: v for k, v in SMALL_CHARGED_BOX.items() if k != "output"}
+    toml.write_text(dump_toml(with_sections(scene, run={"seconds": 0.1})))
     (tmp_path / "scratch").mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "scratch"))
     steps = []

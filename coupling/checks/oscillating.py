@@ -592,6 +592,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="folder for the runs' outputs (default: a temporary one)")
 
 
+def _row_line(row: dict) -> str:
+    """One driver row of ``validate oscillating`` as a line of text."""
+    return (f"a/dx={row['a_over_dx']:g} tau={row['tau']:.4f} L={row['box_nodes']} "
+            f"|X| {100 * row['amplitude_error']:+.2f} %, lag "
+            f"{row['phase_lag_rad']:.4f} / {row['phase_ref_rad']:.4f} rad "
+            f"({100 * row['phase_error']:+.2f} %) [{row['steps']} steps, "
+            f"{row['wall_s']:.0f} s]")
+
+
 def main(args: argparse.Namespace) -> int:
     """Run the radii through the driver; JSON (``--json``) or a text table; 1 if the
     acceptance at a/dx = 4 is missed."""
@@ -603,11 +612,7 @@ def main(args: argparse.Namespace) -> int:
             row = run_driver_case(case, base / f"a{case.radius:g}")
             rows.append(row)
             if not args.json:
-                print(f"a/dx={row['a_over_dx']:g} tau={row['tau']:.4f} L={row['box_nodes']} "
-                      f"|X| {100 * row['amplitude_error']:+.2f} %, lag "
-                      f"{row['phase_lag_rad']:.4f} / {row['phase_ref_rad']:.4f} rad "
-                      f"({100 * row['phase_error']:+.2f} %) [{row['steps']} steps, "
-                      f"{row['wall_s']:.0f} s]", flush=True)
+                print(_row_line(row), flush=True)
     accept = driver_acceptance(rows)
     if args.json:
         print(json.dumps({"reference": "Landau & Lifshitz, Fluid Mechanics, Sec. 24, "

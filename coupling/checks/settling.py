@@ -304,6 +304,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="lattice.solid_operator (default nbb, Eq. 17)")
 
 
+def _row_line(name: str, resolution: int, row: dict) -> str:
+    """One case of ``validate settling`` as a line of text (with the digitised trace's
+    errors where the case has a trace)."""
+    extra = ""
+    if "trace_t90_s" in row:
+        extra = (f"  trace: peak {100 * row['trace_peak_error']:+.1f} %, "
+                 f"t90 {row['trace_t90_s']:.3f} s ({100 * row['trace_t90_error']:+.1f} %)")
+    return (f"{name} d/dx={resolution} tau={row['tau']:.3f} Ma={row['mach']:.3f}: peak "
+            f"{row['peak_m_s']:.4f} m/s vs u_inf {row['u_inf_m_s']:.3f} "
+            f"({100 * row['peak_error']:+.1f} %), t90 {row['t90_s']:.3f} s{extra}  "
+            f"[{row['steps']} steps, {row['wall_s']:.0f} s]")
+
+
 def main(args: argparse.Namespace) -> int:
     """Run the cases; print JSON (``--json``) or a text table; 1 if a target is missed."""
     integer("--resolution", args.resolution, ge=4)
@@ -318,16 +331,7 @@ def main(args: argparse.Namespace) -> int:
                            operator=args.operator)
             rows.append(row)
             if not args.json:
-                extra = ""
-                if "trace_t90_s" in row:
-                    extra = (f"  trace: peak {100 * row['trace_peak_error']:+.1f} %, "
-                             f"t90 {row['trace_t90_s']:.3f} s "
-                             f"({100 * row['trace_t90_error']:+.1f} %)")
-                print(f"{name} d/dx={args.resolution} tau={row['tau']:.3f} "
-                      f"Ma={row['mach']:.3f}: peak {row['peak_m_s']:.4f} m/s vs u_inf "
-                      f"{row['u_inf_m_s']:.3f} ({100 * row['peak_error']:+.1f} %), t90 "
-                      f"{row['t90_s']:.3f} s{extra}  [{row['steps']} steps, "
-                      f"{row['wall_s']:.0f} s]", flush=True)
+                print(_row_line(name, args.resolution, row), flush=True)
     summary = acceptance(rows)
     if args.json:
         print(json.dumps({"reference": "ten Cate et al. (2002), Phys. Fluids 14:4012",

@@ -75,7 +75,11 @@ def gather_rows_by_id(comm: object, ids: np.ndarray, rows: np.ndarray,
 
 class RankedAtoms:
     """Mixin of :class:`coupling.liggghts.Liggghts`: the sub-domains, owned atoms and
-    by-id gathers of a run over MPI ranks (see the module docstring)."""
+    by-id gathers of a run over MPI ranks (see the module docstring).
+
+    Its properties read LIGGGHTS globals as :class:`coupling.liggghts.engine.Liggghts`'s
+    do (one ``_global`` call each, typed and documented), so the two look alike on purpose.
+    """
 
     @property
     def nlocal(self) -> int:

@@ -57,6 +57,9 @@ def interior_momentum(f_flat, c, entries, positions, grid, momentum, angular):
     offsets, counts, entry_node, entry_b, entry_ijk = entries
     nx, ny, nz, px, py, pz = grid
     nq = c.shape[0]
+    # The loop has the shape of lbm.imb.force's force-and-torque sum (lever arm by
+    # minimum image, r x j per entry) and of coupling.em's per-particle loads, on purpose:
+    # each kernel keeps its sums in scalars over one pass of its own entries.
     for p in prange(counts.size):
         mx = momentum[p, 0]
         my = momentum[p, 1]

@@ -65,18 +65,14 @@ VALUES: dict[str, tuple[str, Callable[[], Any]]] = {
     "scene.fracture_35.nodes": (
         "lattice nodes (nx, ny, nz) of the bundled fracture_35 scene",
         lambda: list(_scene("fracture_35").derived.nodes)),
-    "scene.fracture_35.particle_speed_estimate_m_s": (
-        "pre-flight speed estimate of fracture_35 (oscillating-sphere amplitude, m/s)",
-        lambda: _scene("fracture_35").derived.particle_speed_estimate_m_s),
-    "scene.fracture_10.particle_speed_estimate_m_s": (
-        "pre-flight speed estimate of fracture_10 (m/s)",
-        lambda: _scene("fracture_10").derived.particle_speed_estimate_m_s),
-    "scene.fracture_10.mach_estimate": (
-        "pre-flight lattice Mach estimate of fracture_10",
-        lambda: _scene("fracture_10").derived.mach_estimate),
-    "scene.fracture_35.mach_estimate": (
-        "pre-flight lattice Mach estimate of fracture_35",
-        lambda: _scene("fracture_35").derived.mach_estimate),
+    **{f"scene.{name}.particle_speed_estimate_m_s": (
+        f"pre-flight speed estimate of {name} (oscillating-sphere amplitude, m/s)",
+        lambda name=name: _scene(name).derived.particle_speed_estimate_m_s)
+       for name in ("fracture_10", "fracture_35")},
+    **{f"scene.{name}.mach_estimate": (
+        f"pre-flight lattice Mach estimate of {name}",
+        lambda name=name: _scene(name).derived.mach_estimate)
+       for name in ("fracture_10", "fracture_35")},
     "reproduce.ci.fracture_nodes": (
         "lattice nodes (nx, ny, nz) of the reproduce fracture points at --scale ci",
         _ci_fracture_nodes),
