@@ -35,3 +35,23 @@ def test_golden_values_are_those_the_code_computes():
     for name, entry in now.items():
         assert stored[name]["what"] == entry["what"], name
         assert stored[name]["value"] == pytest.approx(entry["value"], rel=1e-12), name
+
+
+def test_validation_errors_file_holds_what_its_generator_lists():
+    # The values are long runs (tests/regression/make_validation_errors.py, ~10 minutes);
+    # the validation tier compares each run with them.  Here: the file has every entry the
+    # generator computes, with its description, and one error per radius of a series.
+    spec = importlib.util.spec_from_file_location("make_validation_errors",
+                                                  HERE / "make_validation_errors.py")
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)
+    doc = json.loads((HERE / "validation_errors.json").read_text())
+    assert doc["generated_by"] == gen.GENERATED_BY
+    stored = doc["values"]
+    assert sorted(stored) == sorted(gen.ERRORS)
+    for name, (_group, what, _fn) in gen.ERRORS.items():
+        assert stored[name]["what"] == what, name
+    for tau, phi in gen.SHIPPED_SERIES:
+        assert len(stored[gen.shipped_key(tau, phi)]["value"]) == len(gen.SHIPPED_RADII)
+    assert all(len(stored[f"imb.fast.{w}"]["value"]) == len(gen.FAST_RADII)
+               for w in ("epsilon", "noble_torczynski"))

@@ -9,19 +9,20 @@ import itertools
 
 import numpy as np
 import pytest
+from golden import measured_error
 
 from coupling.checks.imb import PHIS, RADII, drag_array_case, shipped_settings
 from lbm.imb import WEIGHTINGS
 
-#: Signed errors of K at a/dx = 2, 3, 4 of the fast subset (phi = 0.216, default tau),
-#: measured 2026-12-20 (B = eps at tau 1.15, NT at tau 0.7).  Each run must land within
-#: MARGIN of its value, on both sides: a bound on |error| alone let K x 1.1 pass, since
-#: these errors are large and from below (tests.mutations, drag*1.1).
-FAST_MEASURED = {"epsilon": (-0.5323, -0.2863, -0.1549),
-                 "noble_torczynski": (-0.4234, -0.2076, -0.1037)}
+#: The signed errors of K at a/dx = 2, 3, 4 of the fast subset (phi = 0.216, default tau;
+#: measured -53.2, -28.6, -15.5 % with B = eps at tau 1.15, -42.3, -20.8, -10.4 % with NT
+#: at tau 0.7) are our own output, stored in tests/regression/validation_errors.json
+#: ("imb.fast.<weighting>", make_validation_errors.py regenerates them).  Each run must
+#: land within MARGIN of its stored value, on both sides: a bound on |error| alone let
+#: K x 1.1 pass, since these errors are large and from below (tests.mutations, drag*1.1).
 #: The runs are deterministic (the same K to round-off on every run), so the 2 points only
 #: allow a kernel change that moves K by < 2 % of K_ref; K x 1.1 or x 0.9 moves the
-#: error by 10 % of 1 + error: 4.1-10 points at the errors here and in SHIPPED_MEASURED.
+#: error by 10 % of 1 + error: 4.1-10 points at the errors here and at the shipped tau.
 MARGIN = 0.02
 
 #: Zick & Homsy at the tau and a/dx the bundled scenes run (NT, NBB, 4 sub-cells per
@@ -36,14 +37,13 @@ MARGIN = 0.02
 #:   -1.2 %; phi 0.125: -30.5, -6.1, -3.3, -1.7, +0.03 % -- the sign changes between 5
 #:   and 6, so each resolution gets its own band, not a monotone fall.
 #:
-#: The measured signed errors, each to land within MARGIN of its value (as FAST_MEASURED):
-SHIPPED_MEASURED: dict[tuple[float, float], tuple[float, ...]] = {
-    (0.98, 0.216): (-0.5853, -0.3630, -0.2327, -0.1723, -0.1189),
-    (0.98, 0.125): (-0.5149, -0.2471, -0.1641, -0.1163, -0.0800),
-    (0.62, 0.216): (-0.3017, -0.1475, -0.0708, -0.0288, -0.0119),
-    (0.62, 0.125): (-0.3048, -0.0614, -0.0328, -0.0168, +0.0003),
-}
+#: Each to land within MARGIN of its stored value ("imb.shipped.tau<tau>.phi<phi>").
+SHIPPED_SERIES = ((0.98, 0.216), (0.98, 0.125), (0.62, 0.216), (0.62, 0.125))
 SHIPPED_RADII = (2.0, 3.0, 4.0, 5.0, 6.0)
+
+
+def _shipped_measured(tau: float, phi: float) -> list[float]:
+    return measured_error(f"imb.shipped.tau{tau:g}.phi{phi:g}")
 
 
 @pytest.mark.parametrize("weighting", WEIGHTINGS)
@@ -63,9 +63,10 @@ def test_drag_converges_with_resolution_dense_array(weighting):
     # (eps, tau 1.15), -42 -> -10.4 % (NT, tau 0.7), observed orders 1.8 and 2.0.  The
     # accuracy claim (3 % at a/dx = 8) is the full table's.
     assert errors[2] <= 0.5 * errors[0]
-    # ... and each error within MARGIN of its measured value (FAST_MEASURED)
+    # ... and each error within MARGIN of its stored value (validation_errors.json)
     signed = [r["rel_error"] for r in rows]
-    assert np.allclose(signed, FAST_MEASURED[weighting], rtol=0.0, atol=MARGIN), signed
+    assert np.allclose(signed, measured_error(f"imb.fast.{weighting}"), rtol=0.0,
+                       atol=MARGIN), signed
 
 
 def test_shipped_settings_are_the_bundled_scenes():
@@ -77,16 +78,16 @@ def test_shipped_settings_are_the_bundled_scenes():
         ("noble_torczynski", "nbb", 4)}
 
 
-@pytest.mark.parametrize("tau, phi", sorted(SHIPPED_MEASURED))
+@pytest.mark.parametrize("tau, phi", SHIPPED_SERIES)
 def test_drag_at_the_shipped_tau(tau, phi):
     """The error of K at the scenes' tau within MARGIN of its measured value at each a/dx
-    (SHIPPED_MEASURED): the sign changes between a/dx 5 and 6 at tau 0.62, phi 0.125, so
+    (validation_errors.json): the sign changes between a/dx 5 and 6 at tau 0.62, phi 0.125, so
     each resolution is checked on its own, not a monotone fall."""
     rows = [drag_array_case(phi, a, "noble_torczynski", tau=tau, subcells=4)
             for a in SHIPPED_RADII]
     assert all(r["converged"] for r in rows)
     signed = [r["rel_error"] for r in rows]
-    assert np.allclose(signed, SHIPPED_MEASURED[(tau, phi)], rtol=0.0, atol=MARGIN), signed
+    assert np.allclose(signed, _shipped_measured(tau, phi), rtol=0.0, atol=MARGIN), signed
 
 
 @pytest.mark.parametrize("weighting", WEIGHTINGS)
@@ -143,7 +144,7 @@ def test_validate_imb_json_output(capsys):
     # the a/dx = 2 -> 3 errors of this series (-42 %, -21 % at tau 0.7) fall
     assert item["falls_with_resolution"] is True
     # the shipped tau values, at the requested radii and the scenes' own a/dx, with the
-    # error at the default tau beside them (SHIPPED_MEASURED has the measured numbers)
+    # error at the default tau beside them (validation_errors.json has the measured numbers)
     shipped = {st["tau"]: st for st in out["shipped"]}
     assert set(shipped) == {0.62, 0.98}
     for tau, a_ship in ((0.62, 5.0), (0.98, 4.0)):
@@ -152,7 +153,7 @@ def test_validate_imb_json_output(capsys):
         assert sorted({r["a_target"] for r in st["rows"]}) == sorted({2.0, 3.0, a_ship})
         assert all(r["tau"] == tau and r["subcells"] == 4 for r in st["rows"])
         err = st["error_at_shipped"]["0.216"]
-        measured = SHIPPED_MEASURED[(tau, 0.216)][SHIPPED_RADII.index(a_ship)]
+        measured = _shipped_measured(tau, 0.216)[SHIPPED_RADII.index(a_ship)]
         assert abs(err - measured) <= MARGIN
         (base,) = st["default_tau_rows"]
         assert base["tau"] == 0.7 and base["a_target"] == a_ship

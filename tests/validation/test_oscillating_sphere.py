@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 import pytest
+from golden import measured_error
 
 from coupling.checks.oscillating import OscillatingSphereCase, run_oscillating_sphere
 from coupling.signals import fit_sinusoid_drift
@@ -49,16 +50,26 @@ _BASE = {"box_over_radius": 6.0, "cycles": 6.0, "fit_cycles": 3.0}
 #: The amplitude error changes sign between a/dx 2 and 3 and levels off near -4 % (the
 #: periodic images and the weak compressibility of the lattice fluid, see the side path's
 #: notes), so each bound holds at its own resolution.  At a/dx = 2: |X| within 2 %
-#: (measured +0.90 %), the lag's relative error within 2 points of its measured -5.16 %
-#: on both sides (a bound of 7 % on its size let a lag 10 % too long pass: +4.3 %), and
-#: the driver's |X| error within 0.5 points of the side path's (+0.90 % against +0.97 %).
-#: The runs are deterministic (same numbers on every run).
-DRIVER_AT_2 = {"amplitude": 0.02, "phase_measured": -0.0516, "phase_margin": 0.02,
-               "agreement": 0.005}
-#: The side path's velocity lag minus the reference at a/dx = 2, measured -0.0771 rad
-#: (1.1177 against 1.1948 rad), and the band around it: 0.02 rad, a quarter of the
-#: distance to the reference; a lag 10 % too long moves it by +0.11 rad.
-SIDE_LAG_AT_2 = (-0.0771, 0.02)
+#: (measured +0.90 %), the lag's relative error within 2 points of its stored value
+#: (measured -5.16 %; "oscillating.driver.a2.phase_error" in
+#: tests/regression/validation_errors.json) on both sides (a bound of 7 % on its size let a
+#: lag 10 % too long pass: +4.3 %), and the driver's |X| error within 0.5 points of the
+#: side path's (+0.90 % against +0.97 %).  The runs are deterministic (same numbers on
+#: every run).
+DRIVER_AT_2 = {"amplitude": 0.02, "phase_margin": 0.02, "agreement": 0.005}
+#: The side path's velocity lag minus the reference at a/dx = 2 (measured -0.0771 rad,
+#: 1.1177 against 1.1948 rad; "oscillating.side.a2.lag_minus_reference_rad") lands within
+#: 0.02 rad of its stored value, a quarter of the distance to the reference; a lag 10 %
+#: too long moves it by +0.11 rad.
+SIDE_LAG_MARGIN_RAD = 0.02
+
+
+def _driver_phase_at_2() -> float:
+    return measured_error("oscillating.driver.a2.phase_error")
+
+
+def _side_lag_at_2() -> float:
+    return measured_error("oscillating.side.a2.lag_minus_reference_rad")
 
 
 def test_fit_recovers_sinusoid_with_drift():
@@ -116,8 +127,9 @@ def test_amplitude_at_moderate_resolution():
     # changes sign between 2 and 3, so 2 % at a/dx = 2 is a small margin over the
     # measured value, not a claim of convergence (that is the slow test's job)
     assert abs(res.rel_error) < 0.02
-    # the velocity lag is below the reference, 1.118 rad measured vs 1.195 (SIDE_LAG_AT_2)
-    assert res.phase_lag - res.phase_ref == pytest.approx(SIDE_LAG_AT_2[0], abs=SIDE_LAG_AT_2[1])
+    # the velocity lag is below the reference, 1.118 rad measured vs 1.195 (stored value)
+    assert res.phase_lag - res.phase_ref == pytest.approx(_side_lag_at_2(),
+                                                          abs=SIDE_LAG_MARGIN_RAD)
     # the fit must describe the data: residual 2 % of the amplitude measured (start-up
     # transient and footprint noise); 5 % would mean the response is not sinusoidal
     assert res.fit_residual < 0.05
@@ -172,12 +184,12 @@ def test_driver_agrees_with_the_side_path(tmp_path):
     assert drv["status"] == "completed"
     # DRIVER_AT_2 (below): the driver's measured errors at a/dx = 2
     assert abs(drv["amplitude_error"]) < DRIVER_AT_2["amplitude"]
-    assert drv["phase_error"] == pytest.approx(DRIVER_AT_2["phase_measured"],
+    assert drv["phase_error"] == pytest.approx(_driver_phase_at_2(),
                                                abs=DRIVER_AT_2["phase_margin"])
     # the side path's own bounds (test_amplitude_at_moderate_resolution)
     assert abs(side.rel_error) < 0.02
-    assert side.phase_lag - side.phase_ref == pytest.approx(SIDE_LAG_AT_2[0],
-                                                            abs=SIDE_LAG_AT_2[1])
+    assert side.phase_lag - side.phase_ref == pytest.approx(_side_lag_at_2(),
+                                                            abs=SIDE_LAG_MARGIN_RAD)
     # the two implement the same model (IMB, interior momentum given back, force held
     # over the step at its midpoint value); what differs is the DEM integration of the
     # particle (LIGGGHTS' substeps against one explicit update per LBM step)
@@ -204,7 +216,7 @@ def test_validate_oscillating_cli_json(tmp_path, capsys):
     (row,) = out["rows"]
     assert row["a_over_dx"] == 2.0 and row["status"] == "completed"
     assert abs(row["amplitude_error"]) < DRIVER_AT_2["amplitude"]
-    assert row["phase_error"] == pytest.approx(DRIVER_AT_2["phase_measured"],
+    assert row["phase_error"] == pytest.approx(_driver_phase_at_2(),
                                                abs=DRIVER_AT_2["phase_margin"])
     # no a/dx = 4 row: the acceptance cannot be judged, which is not a failure
     assert out["acceptance"]["passed"] is None
