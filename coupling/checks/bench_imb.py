@@ -56,7 +56,8 @@ def lattice_sites(n_particles: int, size: int, radius: float, seed: int = 0) -> 
     spacing = size / per_side
     if spacing <= 2.0 * radius:
         raise ValueError(f"{n_particles} particles of radius {radius} do not fit in a cube "
-                         f"of side {size} on a cubic lattice")
+                         f"of side {size} on a cubic lattice (--counts, --coverage, "
+                         f"--size, --radius)")
     rng = np.random.default_rng(seed)
     g = (np.arange(per_side) + 0.5) * spacing
     sites = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
@@ -210,12 +211,18 @@ def main(args: argparse.Namespace) -> int:
         raise ValueError(f"--speed must be in [0, 0.3) dx per step; got {args.speed}")
     if not 0.0 <= args.coverage < 0.5:
         raise ValueError(f"--coverage must be in [0, 0.5); got {args.coverage}")
+    size = args.size
+    counts = list(args.counts)
+    vp = 4.0 / 3.0 * math.pi * args.radius**3
+    if args.coverage > 0:
+        counts.append(round(args.coverage * size**3 / vp))
+    for n in counts:  # every case fits, before any work
+        lattice_sites(n, size, args.radius)
     # validates the options before the big arrays
     IMBCoupling((8, 8, 8), args.tau, weighting=args.weighting, operator=args.operator,
                 subcells=args.subcells,
                 **({} if args.remap_tolerance is None
                    else {"remap_tolerance": args.remap_tolerance}))
-    size = args.size
     shape = (size, size, size)
     # 64-byte aligned, as LBMSolver allocates them (numpy's own buffers are not)
     f = aligned_empty((15,) + shape, np.float64)
@@ -224,10 +231,6 @@ def main(args: argparse.Namespace) -> int:
     f2[...] = f
     plain, baseline = _plain_step(shape, args.tau)
     plain(f, f2)  # compile
-    counts = list(args.counts)
-    vp = 4.0 / 3.0 * math.pi * args.radius**3
-    if args.coverage > 0:
-        counts.append(round(args.coverage * size**3 / vp))
     rows = []
     for n in counts:
         row = bench_case(n, size, args.radius, args.tau, args.repeats, plain, f, f2,
