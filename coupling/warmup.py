@@ -48,17 +48,18 @@ def _kernel_name(dispatcher: Any) -> str:
 class CompileLog(_event.Listener):
     """The numba compilations seen while installed (:func:`compile_log`).
 
-    ``records`` holds ``(kernel, seconds, own_seconds, depth, own_cpu_seconds)`` per
-    compiled signature, in the order they finished: ``seconds`` (wall) includes the kernels
-    it called that were compiled inside it (``depth`` > 0 for those), ``own_seconds`` does
-    not; ``own_cpu_seconds`` is the process's CPU time over the same span (numba compiles
+    ``records`` holds ``(kernel, seconds, own_seconds, depth, own_cpu_seconds,
+    cpu_seconds)`` per compiled signature, in the order they finished: ``seconds`` (wall)
+    includes the kernels it called that were compiled inside it (``depth`` > 0 for those),
+    ``own_seconds`` does not; ``cpu_seconds`` and ``own_cpu_seconds`` are the process's
+    CPU time over the same spans (numba compiles
     in one thread, so on a loaded machine this is the figure that compares).  ``on_first()`` runs
     just before the first compilation starts.
     """
 
     def __init__(self, on_first: Callable[[], None] | None = None) -> None:
         self.on_first = on_first
-        self.records: list[tuple[str, float, float, int, float]] = []
+        self.records: list[tuple[str, float, float, int, float, float]] = []
         self._stack: list[list[Any]] = []
 
     def on_start(self, event: Any) -> None:
@@ -75,7 +76,8 @@ class CompileLog(_event.Listener):
         if self._stack:
             self._stack[-1][2] += seconds
             self._stack[-1][4] += cpu
-        self.records.append((name, seconds, seconds - inner, len(self._stack), cpu - inner_cpu))
+        self.records.append((name, seconds, seconds - inner, len(self._stack), cpu - inner_cpu,
+                             cpu))
 
     @property
     def seconds(self) -> float:
@@ -85,12 +87,12 @@ class CompileLog(_event.Listener):
     @property
     def cpu_seconds(self) -> float:
         """CPU time spent compiling (the outermost compilations)."""
-        return sum(r[4] for r in self.records if r[3] == 0)
+        return sum(r[5] for r in self.records if r[3] == 0)
 
     def table(self) -> list[tuple[str, int, float, float]]:
         """``(kernel, signatures compiled, own seconds, own CPU seconds)``, longest first."""
         out: dict[str, list[float]] = {}
-        for name, _s, own, _d, own_cpu in self.records:
+        for name, _s, own, _d, own_cpu, _cpu in self.records:
             row = out.setdefault(name, [0, 0.0, 0.0])
             row[0] += 1
             row[1] += own

@@ -8,6 +8,7 @@ import sys
 import tempfile
 import time
 
+import pytest
 from numba import njit
 from numba.core import event
 from scene_fixtures import SMALL_CHARGED_BOX, dump_toml, with_sections
@@ -43,8 +44,11 @@ def test_compile_log_records_each_new_signature_once():
     top = [r for r in log.records if r[3] == 0]
     # the outer compilations hold the inner ones: the total counts each second once
     assert log.seconds == sum(r[1] for r in top)
-    assert log.cpu_seconds == sum(r[4] for r in top)
-    assert all(r[2] <= r[1] and r[4] >= 0.0 for r in log.records)
+    assert log.cpu_seconds == sum(r[5] for r in top)
+    # ... and every compilation's own CPU second once: the own parts add up to the total
+    # (the outer compile's own CPU alone leaves out the inner one's)
+    assert log.cpu_seconds == pytest.approx(sum(r[4] for r in log.records), rel=1e-9)
+    assert all(r[2] <= r[1] and 0.0 <= r[4] <= r[5] for r in log.records)
     assert outer(3) == 7 and len(log.records) == 4  # uninstalled: nothing more recorded
 
 
