@@ -279,7 +279,11 @@ def _node(dst, at, swapped, fs, cs):
                 (mone, one, one, wd, bwd, alpha_d, -gx + gy + gz), cs)
 
 
-@njit(inline="always", **_OPTS)
+# The row functions (_fused_row, _pull_rows, _moments_row, _collide_row) are ordinary
+# jitted calls and their node functions inline="always" into them: numba builds a row's
+# IR once rather than copying it into every kernel that calls it, and LLVM inlines the
+# calls (the plain and IMB kernels keep their warm speed, docs/performance.md).
+@njit(**_OPTS)
 def _fused_row(f_src, f_dst, k, j, nb, cs):
     """Stream + collide one x row whose 3 x 3 source rows hold no solid node (x periodic).
 
@@ -348,7 +352,7 @@ def _pull_row(t, tid, q, f_src, qo, row, source, solid, cx, periodic_x, row_out)
             t[tid, q, nx - 1] = f_src[qo, k, j, nx - 1]
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_OPTS)
 def _pull_rows(t, tid, f_src, solid, row, nb, periodic_x):
     """The 15 pulled rows of x row ``row = (k, j)`` into ``t[tid, 0:15, :]``
     (:func:`_pull_row`; ``nb`` from :func:`_row_neighbours`)."""
@@ -372,7 +376,7 @@ def _pull_rows(t, tid, f_src, solid, row, nb, periodic_x):
     _pull_row(t, tid, 14, f_src, 13, row, (kp, jp), solid, 1, px, oyp | ozp)
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_OPTS)
 def _moments_row(t, m, tid, r, cs):
     """Density and equilibrium velocity of the pulled row ``t[tid, 0:15, :]`` into
     ``m[tid, r:r + 4, :]``."""
@@ -417,7 +421,7 @@ def _collide_pair(f_dst, t, m, tid, r, row, solid, p, pair, cs):
         f_dst[p + 1, k, j, i] = w if sol else vn
 
 
-@njit(inline="always", **_OPTS)
+@njit(**_OPTS)
 def _collide_row(f_dst, t, m, tid, r, row, solid, cs):
     """Collide the pulled row ``t[tid, 0:15]`` with its moments ``m[tid, r:r + 4]``
     (:func:`_moments_row`) into ``f_dst[:, k, j, :]`` (``row = (k, j)``).

@@ -274,7 +274,7 @@ def _imb_values(fp, fn, node, pair, ops):
             fn - omb * (fn - fe_n) + b * o_n - force, o_p - o_n)
 
 
-@njit(inline="always", **_ROPTS)
+@njit(**_ROPTS)
 def _moments_row_imb(t, m, tid):
     """``m[tid, 0:4, :] = rho, u`` (float64) of the pulled row (Eqs. 2-3)."""
     for i in range(t.shape[2]):
@@ -285,7 +285,7 @@ def _moments_row_imb(t, m, tid):
         m[tid, 3, i] = uz
 
 
-@njit(inline="always", **_ROPTS)
+@njit(**_ROPTS)
 def _load_solid_row(m, tid, k, j, node_b, node_us):
     """``m[tid, 4:8, :] = B, u_s`` of row (k, j); ``m[tid, 8:11, :] = 0``."""
     nx = m.shape[2]
@@ -326,7 +326,7 @@ def _collide_pair_imb(f_dst, t, m, tid, row, solid, p, pair, cs, ops):
         m[tid, 10, i] += d * sz
 
 
-@njit(inline="always", **_ROPTS)
+@njit(**_ROPTS)
 def _collide_row_imb(f_dst, t, m, tid, row, solid, cs, ops):
     """Eq. 14 for the whole scratch row (rho, u, B, u_s in ``m[tid, 0:8]``); ``sum_i
     Omega_i^s c_i`` into ``m[tid, 8:11]``; solid nodes get ``w_q``."""
@@ -344,7 +344,7 @@ def _collide_row_imb(f_dst, t, m, tid, row, solid, cs, ops):
     _collide_pair_imb(f_dst, t, m, tid, row, solid, 13, (-1.0, 1.0, 1.0, wd), cs, ops)
 
 
-@njit(inline="always", **_ROPTS)
+@njit(**_ROPTS)
 def _zero_solid_mom(m, tid, k, j, solid):
     """``m[tid, 8:11, i] = 0`` at the row's wall nodes (no momentum exchange there)."""
     nx = m.shape[2]
@@ -355,7 +355,7 @@ def _zero_solid_mom(m, tid, k, j, solid):
         m[tid, 10, i] = 0.0 if sol else m[tid, 10, i]
 
 
-@njit(inline="always", **_ROPTS)
+@njit(**_ROPTS)
 def _store_mom_row(m, tid, k, j, node_b, node_mom):
     """``node_mom[:, k, j, i] = m[tid, 8:11, i]`` at the row's covered nodes (B > 0)."""
     nx = m.shape[2]
@@ -366,7 +366,7 @@ def _store_mom_row(m, tid, k, j, node_b, node_mom):
             node_mom[2, k, j, i] = m[tid, 10, i]
 
 
-@njit(inline="always", **_ROPTS)
+@njit(**_ROPTS)
 def _row_segment_sums(m, tid, row, ny, segments, seg_sum):
     """The five sums of each segment of row ``row = (k, j)``
     (:func:`lbm.imb.force.segment_force_torque`) from the row's momentum exchange
@@ -412,7 +412,7 @@ def _imb_pair(f_dst, fp, fn, p, at, node, pair, ops):
     return d
 
 
-@njit(inline="always", **_ROPTS)
+@njit(**_ROPTS)
 def _imb_row(f_src, f_dst, row, nb, covered, m, tid, cs, ops):
     """Stream + Eq. 14 along a whole x row whose 3 x 3 source rows hold no wall node
     (x periodic).
@@ -457,6 +457,51 @@ def _imb_row(f_src, f_dst, row, nb, covered, m, tid, cs, ops):
         m[tid, 8, i] = d1 + d7 + d9 + d11 - d13
         m[tid, 9, i] = d3 + d7 + d9 - d11 + d13
         m[tid, 10, i] = d5 + d7 - d9 + d11 + d13
+
+
+@njit(**_ROPTS)
+def _imb_plane(k, tid, arrays, cs, ops, periodic, covered, segments, node_mom, record,
+               scratch):
+    """The rows of plane ``k`` of :func:`stream_collide_imb_rows` on thread ``tid``
+    (``arrays = (f_src, f_dst, solid)``, the rest as there).
+
+    An ordinary compiled function that the kernel's prange calls once per plane, and the
+    row functions it calls are ordinary compiled calls too (their node functions are
+    ``inline="always"`` into them): numba then builds each row function's IR once,
+    instead of deep-copying every row and node function into the parfor body, which is
+    where the compile time of a fully inlined kernel goes.  LLVM still inlines the calls,
+    and the warm step time is the same (docs/performance.md, compile and A/B).
+    """
+    f_src, f_dst, solid = arrays
+    ny = solid.shape[1]
+    px = periodic[0]
+    node_b, node_us, row_cov = covered
+    seg_sum = segments[6]
+    t, m = scratch
+    for j in range(ny):
+        row = (k, j)
+        nb = _row_neighbours(solid, k, j, periodic)
+        if nb[0]:
+            if row_cov[k, j] == 0:
+                _fused_row(f_src, f_dst, k, j, nb, cs)
+            else:
+                _imb_row(f_src, f_dst, row, nb, covered, m, tid, cs, ops)
+                if record:
+                    _store_mom_row(m, tid, k, j, node_b, node_mom)
+                _row_segment_sums(m, tid, row, ny, segments, seg_sum)
+            continue
+        _pull_rows(t, tid, f_src, solid, row, nb, px)
+        if row_cov[k, j] == 0:
+            _moments_row(t, m, tid, 0, cs)
+            _collide_row(f_dst, t, m, tid, 0, row, solid, cs)
+        else:
+            _moments_row_imb(t, m, tid)
+            _load_solid_row(m, tid, k, j, node_b, node_us)
+            _collide_row_imb(f_dst, t, m, tid, row, solid, cs, ops)
+            _zero_solid_mom(m, tid, k, j, solid)
+            if record:
+                _store_mom_row(m, tid, k, j, node_b, node_mom)
+            _row_segment_sums(m, tid, row, ny, segments, seg_sum)
 
 
 @njit(parallel=True, **_ROPTS)
@@ -515,40 +560,11 @@ def stream_collide_imb_rows(f_src, f_dst, solid, consts, ops, periodic, covered,
         of the population dtype and (n_threads, 11, nx) float64, ``n_threads >=
         numba.config.NUMBA_NUM_THREADS``.
     """
-    nz, ny, _ = solid.shape
+    nz = solid.shape[0]
     cs = _unpack(consts)
-    px = periodic[0]
-    # the arrays a prange body writes are taken out of their bundles before it: numba
-    # drops writes through a tuple of arrays unpacked inside a prange
-    node_b, node_us, row_cov = covered
-    seg_sum = segments[6]
-    t, m = scratch
     for k in prange(nz):
-        tid = numba.get_thread_id()
-        for j in range(ny):
-            row = (k, j)
-            nb = _row_neighbours(solid, k, j, periodic)
-            if nb[0]:
-                if row_cov[k, j] == 0:
-                    _fused_row(f_src, f_dst, k, j, nb, cs)
-                else:
-                    _imb_row(f_src, f_dst, row, nb, covered, m, tid, cs, ops)
-                    if record:
-                        _store_mom_row(m, tid, k, j, node_b, node_mom)
-                    _row_segment_sums(m, tid, row, ny, segments, seg_sum)
-                continue
-            _pull_rows(t, tid, f_src, solid, row, nb, px)
-            if row_cov[k, j] == 0:
-                _moments_row(t, m, tid, 0, cs)
-                _collide_row(f_dst, t, m, tid, 0, row, solid, cs)
-            else:
-                _moments_row_imb(t, m, tid)
-                _load_solid_row(m, tid, k, j, node_b, node_us)
-                _collide_row_imb(f_dst, t, m, tid, row, solid, cs, ops)
-                _zero_solid_mom(m, tid, k, j, solid)
-                if record:
-                    _store_mom_row(m, tid, k, j, node_b, node_mom)
-                _row_segment_sums(m, tid, row, ny, segments, seg_sum)
+        _imb_plane(k, numba.get_thread_id(), (f_src, f_dst, solid), cs, ops, periodic,
+                   covered, segments, node_mom, record, scratch)
 
 
 def make_row_scratch(nx: int, dtype: np.dtype | type) -> tuple[np.ndarray, np.ndarray]:
