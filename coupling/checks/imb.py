@@ -70,7 +70,7 @@ from lbm.equilibrium import equilibrium
 from lbm.imb import OPERATORS, WEIGHTINGS, IMBCoupling
 from lbm.lattice import C
 
-#: The phi values of the issue (Zick & Homsy 1982, Table 2).
+#: The phi values of the validation table (Zick & Homsy 1982, Table 2).
 PHIS: tuple[float, ...] = (0.027, 0.064, 0.125, 0.216)
 #: Target sphere radii in lattice spacings.
 RADII: tuple[float, ...] = (2.0, 3.0, 4.0, 6.0, 8.0)
@@ -327,7 +327,7 @@ def main(args: argparse.Namespace) -> int:
 
 
 def acceptance(rows: Sequence[dict]) -> list[dict]:
-    """The issue's criteria per (phi, weighting): ``|rel_error| <= 3 %`` at the largest
+    """The acceptance criteria per (phi, weighting): ``|rel_error| <= 3 %`` at the largest
     a/dx and ``|rel_error|`` strictly falling as a/dx grows (reported, not enforced)."""
     out = []
     keys = sorted({(r["phi"], r["weighting"]) for r in rows})

@@ -95,14 +95,14 @@ def test_drag_independent_of_position_in_cell(weighting):
     """Sub-grid smoothness: K of an a/dx = 4 sphere (phi = 0.064) moved within its cell."""
     offsets = [(0.0, 0.0, 0.0), (0.5, 0.5, 0.5), (0.25, 0.0, 0.0), (0.3, 0.7, 0.15)]
     ks = np.array([drag_array_case(0.064, 4.0, weighting, offset=o)["K"] for o in offsets])
-    # the issue's requirement: <= 1 % spread (the point of the sub-grid solid fraction)
+    # the requirement: <= 1 % spread (the point of the sub-grid solid fraction)
     assert np.ptp(ks) / ks.mean() <= 0.01
 
 
 @pytest.mark.parametrize("weighting", WEIGHTINGS)
 @pytest.mark.parametrize("phi", PHIS)
 def test_zick_homsy_full_table(phi, weighting):
-    """Issue #4: |error of K| at a/dx = 2, 3, 4, 6, 8 falls with a/dx and is <= 3 % at 8.
+    """The full table: |error of K| at a/dx = 2, 3, 4, 6, 8 falls with a/dx and is <= 3 % at 8.
 
     At the default tau of each weighting (B = eps 1.15, NT 0.7; see
     :data:`coupling.checks.imb.DEFAULT_TAU` for why those and what tau 1.0 / 0.6 did) the
@@ -115,10 +115,10 @@ def test_zick_homsy_full_table(phi, weighting):
     # run stops only once the momentum imbalance, about the remaining relative change of
     # U, is below 1e-4, so K is steady to < 0.01 %)
     assert all(r["converged"] for r in rows)
-    # the error falls monotonically with resolution (the issue's convergence requirement,
+    # the error falls monotonically with resolution (the convergence requirement,
     # strict: no tolerance) ...
     assert all(e1 > e2 for e1, e2 in itertools.pairwise(errors)), errors
-    # ... and is within 3 % at a/dx = 8 (the issue's accuracy requirement)
+    # ... and is within 3 % at a/dx = 8 (the accuracy requirement)
     assert errors[-1] <= 0.03, errors
 
 
