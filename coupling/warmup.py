@@ -31,10 +31,10 @@ from numba.core import event as _event
 import lbm  # noqa: F401 - sets the cache folder when the package's is read-only
 
 #: Seconds the first coupled step of the bundled default scene spends compiling from an
-#: empty cache on the 2-core machine of docs/performance.md (about 95 s of compile CPU,
-#: 102 s for the whole warmup process, numba compiling in one thread): the "~N s" of the
-#: notice.
-COMPILE_ESTIMATE_S = 100
+#: empty cache on the 2-core machine of docs/performance.md (95 to 165 s of compile CPU
+#: over several measurements, numba compiling in one thread; the spread is the
+#: machine's): the "~N s" of the notice.
+COMPILE_ESTIMATE_S = 150
 
 
 def _kernel_name(dispatcher: Any) -> str:
