@@ -246,6 +246,9 @@ def write(sim: Any) -> tuple[Path, int]:
     inner = getattr(sim, "_inner", None)  # coupling.forces.InnerFluid, when on
     if inner is not None:
         arrays.update(object_state(inner, "inner_"))
+    walls = getattr(sim, "_walls", None)  # coupling.dem_only.WallRecorder, DEM-only
+    if walls is not None:
+        arrays.update(walls.state())
     arrays.update(hydro_force_n=sim._hydro_force, hydro_torque_nm=sim._hydro_torque,
                   em_force_n=sim._em_force, em_force_time_s=np.array(sim._em_force_time))
     path = write_checkpoint(out / CHECKPOINT_NAME, arrays, step, step * sim.step_dt_s,
@@ -342,6 +345,14 @@ def restore(sim: Any, ck: Checkpoint) -> None:
 
         sim.dem.resume_forces({k: a[f"dem_{k}"] for k in FORCE_STATE + SAMPLING_STATE
                                if f"dem_{k}" in a})
+        if "walls_steps" in a:  # a DEM-only run's wall sums since its last record
+            from coupling.dem_only import WallRecorder
+
+            sim._walls = WallRecorder(sim.dem)
+            try:
+                sim._walls.load_state(a)
+            except ValueError as exc:
+                raise ResumeError(str(exc)) from None
     sim._hydro_force = np.array(a["hydro_force_n"], copy=True)
     sim._hydro_torque = np.array(a["hydro_torque_nm"], copy=True)
     sim._em_force = np.array(a["em_force_n"], copy=True)

@@ -10,7 +10,8 @@ The walls are recorded with the particles (:class:`WallRecorder`):
 * mesh walls (``fix mesh/surface/stress``): the mean force over the steps since the
   previous record, averaged inside LIGGGHTS every step (``Liggghts.run(walls="mean")``
   over the meshes' global force vectors, next to free), so the records hold each wall's
-  impulse;
+  impulse; a checkpoint between two records keeps the partial sums
+  (:meth:`WallRecorder.state`);
 * plane walls: the force of the record's step, read from the per-atom ``force_<id>``
   arrays.  A mean over every step would cost LIGGGHTS a reduce of 18 per-atom values per
   step, measured at 4-6 ns per atom and value, as much as the whole DEM step (27, 1000
@@ -66,3 +67,19 @@ class WallRecorder:
             total[:] = 0.0
         self._steps = 0
         return means
+
+    def state(self) -> dict[str, np.ndarray]:
+        """The sums since the last record, for a checkpoint: ``walls_sum`` (n_walls, 3)
+        [N steps] in the order of ``dem.walls`` and ``walls_steps``."""
+        return {"walls_sum": np.array([self._sum[w] for w in self.dem.walls]).reshape(-1, 3),
+                "walls_steps": np.array(self._steps)}
+
+    def load_state(self, arrays: Any) -> None:
+        """Continue the sums of :meth:`state` (a checkpoint taken between two records)."""
+        sums = np.asarray(arrays["walls_sum"], dtype=float).reshape(-1, 3)
+        if sums.shape[0] != len(self._sum):
+            raise ValueError(f"the checkpoint holds sums of {sums.shape[0]} walls, the "
+                             f"scene has {len(self._sum)}")
+        for w, total in zip(self.dem.walls, sums, strict=True):
+            self._sum[w][:] = total
+        self._steps = int(arrays["walls_steps"])

@@ -386,7 +386,7 @@ def test_threads_beyond_numbas_pool_are_refused(tmp_path, capsys):
 FRACTURE_DT_S = 6.666666666666667e-8
 
 
-def fracture_contact_dict(steps: int) -> dict:
+def fracture_contact_dict(steps: int, checkpoint_interval: int = 70) -> dict:
     """The bundled 10 % fracture scene without fluid, all 86 particles pushed onto the
     lower rough wall (E_z = -1e11 cos(w t) N/C, Coulomb off): they reach it after ~270
     DEM steps and touch it, on and off, from then on."""
@@ -397,18 +397,22 @@ def fracture_contact_dict(steps: int) -> dict:
     d["dem"] = {"dt_s": FRACTURE_DT_S}
     d["run"] = {"seconds": steps * FRACTURE_DT_S}
     d["output"] = {"particles_interval": 10, "fields_interval": 0,
-                   "checkpoint_interval": 70, "checkpoint_every_s": 0.0}
+                   "checkpoint_interval": checkpoint_interval, "checkpoint_every_s": 0.0}
     d["fields"]["electric"].update(amplitude_n_c=[0.0, 0.0, 1e11], phase_rad=-0.5 * np.pi)
     d["coulomb"]["enabled"] = False
     return d
 
 
-def test_fracture_with_wall_contacts_killed_and_resumed_is_bitwise(tmp_path):
-    """SIGKILL at step 450 of 500, resume from the checkpoint at step 420, written while
-    particles press on the rough mesh wall: LIGGGHTS' contact history comes back from its
-    restart file and the records equal the uninterrupted run's bit for bit."""
+@pytest.mark.parametrize("interval, kill, resumed", [(70, 450, 420), (65, 460, 455)])
+def test_fracture_with_wall_contacts_killed_and_resumed_is_bitwise(tmp_path, interval, kill,
+                                                                   resumed):
+    """SIGKILL at step ``kill`` of 500, resume from the checkpoint at step ``resumed``,
+    written while particles press on the rough mesh wall: LIGGGHTS' contact history comes
+    back from its restart file and the records equal the uninterrupted run's bit for bit.
+    At 455 the checkpoint falls between two records (every 10 steps), so the mean wall
+    force recorded at 460 needs the sums over 451-455 that the checkpoint keeps."""
     steps = 500
-    scene = write_scene(tmp_path, fracture_contact_dict(steps))
+    scene = write_scene(tmp_path, fracture_contact_dict(steps, interval))
     a, b = tmp_path / "A", tmp_path / "B"
     res = run_cli(scene, "--out", a)
     assert res.returncode == 0, res.stderr[-3000:]
@@ -421,11 +425,11 @@ def test_fracture_with_wall_contacts_killed_and_resumed_is_bitwise(tmp_path):
     assert touching[(wall_steps >= 420) & (wall_steps <= 450)].all()
     b.mkdir()
     shutil.copy(a / "packed_state.npz", b)  # the same packing, without packing again
-    res = run_cli(scene, "--out", b, hook="450:SIGKILL")
+    res = run_cli(scene, "--out", b, hook=f"{kill}:SIGKILL")
     assert res.returncode == -signal.SIGKILL
     res = run_cli(scene, "--out", b, "--resume")
     assert res.returncode == 0, res.stderr[-3000:]
-    assert summary_of(b)["resumed_from_step"] == 420
+    assert summary_of(b)["resumed_from_step"] == resumed
     ra, rb = records(a), records(b)
     assert np.array_equal(rb["walls/step"], np.arange(10, steps + 1, 10))
     assert np.array_equal(rb["particles/step"], np.arange(0, steps + 1, 10))
