@@ -184,8 +184,11 @@ def check_deck(path: str | os.PathLike, variables: Mapping[str, VariableValue] |
         argv += ["-var", name, text]
     argv += ["-screen", str(screen), "-log", str(workdir / "log.liggghts"), "-echo", "screen"]
     try:
+        from coupling.liggghts.library import serial_environment
+
         proc = subprocess.run(argv, cwd=str(cwd) if cwd is not None else str(workdir),
-                              capture_output=True, text=True, timeout=timeout_s, check=False)
+                              capture_output=True, text=True, timeout=timeout_s, check=False,
+                              env=serial_environment())
     except subprocess.TimeoutExpired:
         raise LiggghtsDeckError(f"LIGGGHTS deck {deck} did not finish within {timeout_s} s "
                                 f"(output kept in {screen})", "", screen) from None

@@ -160,7 +160,7 @@ class MpiCoupledSimulation(CoupledSimulation):
             try:
                 scene_particles(scene, Path(base) if base is not None else None,
                                 Path(out_dir))
-            except (OSError, ValueError) as exc:
+            except (OSError, RuntimeError, ValueError) as exc:  # e.g. LIGGGHTS' packing
                 problem = f"{type(exc).__name__}: {exc}"
         problem = self.comm.bcast(problem, root=0)
         if problem is not None:

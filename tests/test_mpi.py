@@ -173,3 +173,17 @@ def test_without_mpirun_a_run_stays_one_process_and_imports_no_mpi(monkeypatch):
     ranks = _python(check)  # the class is chosen; MPI is imported only when it is built
     assert ranks.returncode == 0, ranks.stderr[-2000:]
     assert ranks.stdout.split() == ["2", "False", "MpiCoupledSimulation", "False"]
+
+
+def test_a_serial_child_of_a_rank_gets_no_job_variables():
+    # the packing and deck-check children (the standalone liggghts binary) run MPI_Init:
+    # started with mpirun's variables they fail to join the parent's job ("MPI_Init on a
+    # NULL communicator"), so a packing scene could not run over MPI
+    from coupling.liggghts.library import serial_environment
+
+    rank = {"OMPI_COMM_WORLD_SIZE": "2", "OMPI_COMM_WORLD_RANK": "0", "OMPI_MCA_ess": "pmi",
+            "OMPI_FIRST_RANKS": "0", "PMIX_RANK": "0", "PMIX_SERVER_URI2": "x",
+            "OMPI_ALLOW_RUN_AS_ROOT": "1", "PATH": "/usr/bin"}
+    assert serial_environment(rank) == {"OMPI_ALLOW_RUN_AS_ROOT": "1", "PATH": "/usr/bin"}
+    alone = {"OMPI_MCA_btl": "self", "PATH": "/usr/bin"}  # a user's setting, no mpirun
+    assert serial_environment(alone) == alone

@@ -376,8 +376,10 @@ def _run_child(cmd: list[str], work: Path, timeout: float, total_steps: int,
     DEM steps it has done (its thermo lines in ``screen.txt``, flushed by the deck)."""
     bar = _bar(progress, total_steps, "packing (LIGGGHTS)")
     deadline = time.monotonic() + timeout
+    from coupling.liggghts.library import serial_environment
+
     with subprocess.Popen(cmd, cwd=work, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                          text=True) as proc:
+                          text=True, env=serial_environment()) as proc:
         while True:
             try:
                 out, err = proc.communicate(timeout=0.5)
