@@ -133,6 +133,25 @@ def _deck_path(path: str | os.PathLike) -> Path:
     return deck
 
 
+#: Prefixes of the variables ``mpirun`` gives its ranks (Open MPI, PMIx, PMI).
+_RANK_VARIABLE_PREFIXES = ("OMPI_COMM_", "OMPI_MCA_", "OMPI_FIRST_", "OMPI_APP_",
+                           "OMPI_UNIVERSE_", "OMPI_FILE_", "OMPI_NUM_", "OMPI_COMMAND",
+                           "OMPI_ARGV", "PMIX_", "PMI_", "ORTE_")
+
+
+def serial_environment(environ: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment for a serial child process (the standalone ``liggghts`` binary of
+    :func:`check_deck` and of the fracture packing) started from a rank of an ``mpirun``
+    job: ``environ`` (default ``os.environ``) without the variables that tie a process to
+    the job, so the child's ``MPI_Init`` starts a job of its own instead of failing to
+    join the parent's.  Unchanged outside ``mpirun``.
+    """
+    environ = dict(os.environ if environ is None else environ)
+    if not any(k in environ for k in ("OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK")):
+        return environ
+    return {k: v for k, v in environ.items() if not k.startswith(_RANK_VARIABLE_PREFIXES)}
+
+
 def check_deck(path: str | os.PathLike, variables: Mapping[str, VariableValue] | None = None,
                *, run_steps: int = 0, timeout_s: float = 60.0, cwd: str | os.PathLike | None = None,
                binary: str = DEFAULT_BINARY) -> None:
@@ -184,8 +203,6 @@ def check_deck(path: str | os.PathLike, variables: Mapping[str, VariableValue] |
         argv += ["-var", name, text]
     argv += ["-screen", str(screen), "-log", str(workdir / "log.liggghts"), "-echo", "screen"]
     try:
-        from coupling.liggghts.library import serial_environment
-
         proc = subprocess.run(argv, cwd=str(cwd) if cwd is not None else str(workdir),
                               capture_output=True, text=True, timeout=timeout_s, check=False,
                               env=serial_environment())

@@ -179,7 +179,7 @@ def test_a_serial_child_of_a_rank_gets_no_job_variables():
     # the packing and deck-check children (the standalone liggghts binary) run MPI_Init:
     # started with mpirun's variables they fail to join the parent's job ("MPI_Init on a
     # NULL communicator"), so a packing scene could not run over MPI
-    from coupling.liggghts.library import serial_environment
+    from coupling.deck_check import serial_environment
 
     rank = {"OMPI_COMM_WORLD_SIZE": "2", "OMPI_COMM_WORLD_RANK": "0", "OMPI_MCA_ess": "pmi",
             "OMPI_FIRST_RANKS": "0", "PMIX_RANK": "0", "PMIX_SERVER_URI2": "x",

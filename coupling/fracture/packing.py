@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
+from coupling.deck_check import serial_environment
 from coupling.fracture.geometry import FractureGeometry, fluid_volume_m3, wall_distances_m
 from coupling.materials import Material
 from lbm import arguments
@@ -376,8 +377,6 @@ def _run_child(cmd: list[str], work: Path, timeout: float, total_steps: int,
     DEM steps it has done (its thermo lines in ``screen.txt``, flushed by the deck)."""
     bar = _bar(progress, total_steps, "packing (LIGGGHTS)")
     deadline = time.monotonic() + timeout
-    from coupling.liggghts.library import serial_environment
-
     with subprocess.Popen(cmd, cwd=work, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                           text=True, env=serial_environment()) as proc:
         while True:

@@ -158,25 +158,6 @@ def call_on_exit(function: Callable[[int], None]) -> None:
         raise OSError("on_exit failed to register the exit callback")
 
 
-#: Prefixes of the variables ``mpirun`` gives its ranks (Open MPI, PMIx, PMI).
-_RANK_VARIABLE_PREFIXES = ("OMPI_COMM_", "OMPI_MCA_", "OMPI_FIRST_", "OMPI_APP_",
-                           "OMPI_UNIVERSE_", "OMPI_FILE_", "OMPI_NUM_", "OMPI_COMMAND",
-                           "OMPI_ARGV", "PMIX_", "PMI_", "ORTE_")
-
-
-def serial_environment(environ: dict[str, str] | None = None) -> dict[str, str]:
-    """The environment for a serial child process (the standalone ``liggghts`` binary)
-    started from a rank of an ``mpirun`` job: ``environ`` (default ``os.environ``)
-    without the variables that tie a process to the job, so the child's ``MPI_Init``
-    starts a job of its own instead of failing to join the parent's.  Unchanged outside
-    ``mpirun``.
-    """
-    environ = dict(os.environ if environ is None else environ)
-    if not any(k in environ for k in ("OMPI_COMM_WORLD_SIZE", "PMIX_RANK", "PMI_RANK")):
-        return environ
-    return {k: v for k, v in environ.items() if not k.startswith(_RANK_VARIABLE_PREFIXES)}
-
-
 def import_mpi(library: str | os.PathLike | None = None):
     """``mpi4py.MPI``, bound to the MPI library that LIGGGHTS links.
 
