@@ -18,9 +18,8 @@ import pytest
 HERE = Path(__file__).resolve().parent / "regression"
 
 
-def _generator():
-    spec = importlib.util.spec_from_file_location("make_golden_values",
-                                                  HERE / "make_golden_values.py")
+def _generator(name: str = "make_golden_values"):
+    spec = importlib.util.spec_from_file_location(name, HERE / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -41,10 +40,7 @@ def test_validation_errors_file_holds_what_its_generator_lists():
     # The values are long runs (tests/regression/make_validation_errors.py, ~10 minutes);
     # the validation tier compares each run with them.  Here: the file has every entry the
     # generator computes, with its description, and one error per radius of a series.
-    spec = importlib.util.spec_from_file_location("make_validation_errors",
-                                                  HERE / "make_validation_errors.py")
-    gen = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(gen)
+    gen = _generator("make_validation_errors")
     doc = json.loads((HERE / "validation_errors.json").read_text())
     assert doc["generated_by"] == gen.GENERATED_BY
     stored = doc["values"]

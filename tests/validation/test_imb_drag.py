@@ -10,6 +10,14 @@ import itertools
 import numpy as np
 import pytest
 from golden import measured_error
+from regression.make_validation_errors import (
+    FAST_PHI,
+    FAST_RADII,
+    SHIPPED_RADII,
+    SHIPPED_SERIES,
+    SHIPPED_SUBCELLS,
+    shipped_key,
+)
 
 from coupling.checks.imb import PHIS, RADII, drag_array_case, shipped_settings
 from lbm.imb import WEIGHTINGS
@@ -37,19 +45,18 @@ MARGIN = 0.02
 #:   -1.2 %; phi 0.125: -30.5, -6.1, -3.3, -1.7, +0.03 % -- the sign changes between 5
 #:   and 6, so each resolution gets its own band, not a monotone fall.
 #:
-#: Each to land within MARGIN of its stored value ("imb.shipped.tau<tau>.phi<phi>").
-SHIPPED_SERIES = ((0.98, 0.216), (0.98, 0.125), (0.62, 0.216), (0.62, 0.125))
-SHIPPED_RADII = (2.0, 3.0, 4.0, 5.0, 6.0)
+#: Each to land within MARGIN of its stored value (the series, radii and sub-cells are
+#: those of the generator, tests/regression/make_validation_errors.py).
 
 
 def _shipped_measured(tau: float, phi: float) -> list[float]:
-    return measured_error(f"imb.shipped.tau{tau:g}.phi{phi:g}")
+    return measured_error(shipped_key(tau, phi))
 
 
 @pytest.mark.parametrize("weighting", WEIGHTINGS)
 def test_drag_converges_with_resolution_dense_array(weighting):
     """Fast subset: phi = 0.216 (smallest cells), a/dx = 2, 3, 4."""
-    rows = [drag_array_case(0.216, a, weighting) for a in (2.0, 3.0, 4.0)]
+    rows = [drag_array_case(FAST_PHI, a, weighting) for a in FAST_RADII]
     errors = [abs(r["rel_error"]) for r in rows]
     # every K is a steady state: K stationary and the momentum balance F = G sum (1 - B)
     # to balance_tol = 1e-4 (the mean-flow mode)
@@ -83,7 +90,7 @@ def test_drag_at_the_shipped_tau(tau, phi):
     """The error of K at the scenes' tau within MARGIN of its measured value at each a/dx
     (validation_errors.json): the sign changes between a/dx 5 and 6 at tau 0.62, phi 0.125, so
     each resolution is checked on its own, not a monotone fall."""
-    rows = [drag_array_case(phi, a, "noble_torczynski", tau=tau, subcells=4)
+    rows = [drag_array_case(phi, a, "noble_torczynski", tau=tau, subcells=SHIPPED_SUBCELLS)
             for a in SHIPPED_RADII]
     assert all(r["converged"] for r in rows)
     signed = [r["rel_error"] for r in rows]
